@@ -1,0 +1,51 @@
+# nrtool — one-command setup, test, demo, lint and benchmarks.
+# Everything installs into .venv in the repository root; torch is pinned by constraints.txt
+# (on these machines torch==2.13.0 is a CPU build on local disk).
+
+PYTHON ?= python3.11
+VENV   := .venv
+PY     := $(VENV)/bin/python
+PIP    := $(PY) -m pip
+NRTOOL := $(VENV)/bin/nrtool
+STAMP  := $(VENV)/.installed-dev
+export MPLBACKEND := Agg
+
+.PHONY: setup test test-slow test-all demo lint bench clean
+
+$(PY):
+	$(PYTHON) -m venv $(VENV)
+	$(PIP) install -q --upgrade pip
+
+$(STAMP): pyproject.toml constraints.txt | $(PY)
+	$(PIP) install -q -c constraints.txt -e ".[dev]"
+	@touch $(STAMP)
+
+setup: $(STAMP)  ## create .venv and install nrtool with its dev tools (idempotent)
+
+test: $(STAMP)  ## the fast suite (everything not marked slow); about 10 minutes on 2 cores at most
+	$(PY) -m pytest -q -m "not slow and not gpu" -n 2 --dist loadfile
+
+test-slow: $(STAMP)  ## the slow tests only
+	$(PY) -m pytest -q -m "slow and not gpu"
+
+test-all: $(STAMP)
+	$(PY) -m pytest -q -m "not gpu"
+
+demo: $(STAMP)  ## emulate the bundled synthetic clip and print the summary
+	$(NRTOOL) emulate datasets/synthetic/looming_box.mp4 -o reports/runs/demo/looming_box_m1.h5 \
+	    --method M1 --preview reports/runs/demo/looming_box_m1_preview.mp4
+	$(NRTOOL) inspect reports/runs/demo/looming_box_m1.h5
+
+lint: $(STAMP)  ## ruff + mypy + import contracts
+	$(VENV)/bin/ruff format --check nrtool tests
+	$(VENV)/bin/ruff check nrtool tests
+	$(VENV)/bin/mypy nrtool
+	$(VENV)/bin/lint-imports
+
+bench: $(STAMP)  ## benchmarks (not timed tests): each against a same-run baseline
+	$(NRTOOL) bench emulate
+	$(NRTOOL) bench ingest
+	$(NRTOOL) bench snn
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache

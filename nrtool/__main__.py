@@ -1,0 +1,5 @@
+"""``python -m nrtool`` → the CLI."""
+
+from nrtool.cli import main
+
+main()

@@ -1,0 +1,99 @@
+"""The ``nrtool`` command line (typer).
+
+Every command parses its options, calls one importable library function and renders the result.
+Heavy dependencies are imported inside command bodies, so ``nrtool --help`` stays fast. The error
+boundary in :func:`main` turns :class:`~nrtool.errors.NrtoolError` into one red line on stderr and
+exit code 1 (``--debug`` shows the traceback); usage errors keep typer's exit code 2.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from typing import Annotated
+
+import typer
+
+from nrtool import __version__
+from nrtool.errors import NrtoolError
+
+__all__ = ["app", "main"]
+
+app = typer.Typer(
+    name="nrtool",
+    help=(
+        "Offline replay and analysis toolkit for neuromorphic obstacle avoidance: "
+        "event emulation (M0–M5, DVS), spiking network, potential field, closed-loop replay."
+    ),
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+)
+
+
+@dataclass
+class _Session:
+    debug: bool = False
+
+
+_session = _Session()
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"nrtool {__version__}")
+        raise typer.Exit
+
+
+@app.callback()
+def _root(
+    debug: Annotated[bool, typer.Option("--debug", help="Show full tracebacks on errors.")] = False,
+    version: Annotated[
+        bool,
+        typer.Option("--version", callback=_version, is_eager=True, help="Print the version."),
+    ] = False,
+) -> None:
+    """Neuromorphic obstacle-avoidance toolkit."""
+    _session.debug = debug
+
+
+def _register() -> None:
+    # Each command group lives in its own module and adds itself here.
+    from nrtool.cli import bench, emulate, ingest, snn
+
+    for mod in (emulate, ingest, snn, bench):
+        mod.register(app)
+
+
+_register()
+
+
+def _fail(message: str) -> None:
+    from rich.console import Console
+    from rich.markup import escape
+
+    Console(stderr=True, highlight=False, soft_wrap=True).print(
+        f"[bold red]error:[/bold red] {escape(message)}"
+    )
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Run the CLI with the error boundary (entry point of the ``nrtool`` script)."""
+    args = sys.argv[1:] if argv is None else argv
+    debug = "--debug" in args
+    try:
+        app(args=args, prog_name="nrtool")
+    except NrtoolError as err:
+        if debug:
+            raise
+        _fail(str(err))
+        sys.exit(1)
+    except (OSError, MemoryError) as err:
+        if debug:
+            raise
+        _fail(f"{type(err).__name__}: {err}")
+        sys.exit(1)
+    except KeyboardInterrupt:
+        _fail("interrupted")
+        sys.exit(130)

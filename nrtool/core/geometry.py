@@ -1,0 +1,58 @@
+"""Sensor geometry and pose conventions.
+
+Image coordinates: origin top-left, ``x`` = column grows right, ``y`` = row grows down (OpenCV).
+Robot frame: base-aligned, REP-103-like — ``x`` forward, ``y`` left, ``z`` up. Quaternions are
+stored ``(qx, qy, qz, qw)`` (ROS / pybullet order).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+__all__ = ["SensorGeometry", "parse_size"]
+
+
+@dataclass(frozen=True, slots=True)
+class SensorGeometry:
+    """Pixel array size of a sensor or image.
+
+    Attributes:
+        width: number of columns (x range is ``0 … width-1``).
+        height: number of rows (y range is ``0 … height-1``).
+    """
+
+    width: int
+    height: int
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.width, int) and isinstance(self.height, int)):
+            msg = f"SensorGeometry width/height must be int, got {self.width!r}×{self.height!r}"
+            raise TypeError(msg)
+        if self.width <= 0 or self.height <= 0 or self.width > 65536 or self.height > 65536:
+            msg = f"SensorGeometry must be 1..65536 pixels a side, got {self.width}×{self.height}"
+            raise ValueError(msg)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(height, width)``, the numpy image shape."""
+        return (self.height, self.width)
+
+    def __str__(self) -> str:
+        return f"{self.width}x{self.height}"
+
+
+_SIZE_RE = re.compile(r"^\s*(\d+)\s*[xX×]\s*(\d+)\s*$")
+
+
+def parse_size(text: str) -> SensorGeometry:
+    """Parse ``"WIDTHxHEIGHT"`` (e.g. ``"160x120"``) into a :class:`SensorGeometry`.
+
+    Raises:
+        ValueError: when the text is not of that form.
+    """
+    m = _SIZE_RE.match(text)
+    if not m:
+        msg = f"expected WIDTHxHEIGHT such as 160x120, got {text!r}"
+        raise ValueError(msg)
+    return SensorGeometry(int(m.group(1)), int(m.group(2)))

@@ -1,0 +1,203 @@
+"""Reader contract: a :class:`Recording` lists its streams and yields bounded-memory chunks.
+
+Every reader returns a :class:`Recording`. Event streams yield ``Iterator[EventArray]`` chunks and
+frame streams ``Iterator[FrameStream]`` chunks, in time order; a time window can be asked for
+(``start_us <= t < stop_us``), and readers whose format has an index seek instead of decoding
+everything. Metadata is available without reading the payload where the format allows.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Literal, Self
+
+import numpy as np
+
+from nrtool.core.events import EventArray
+from nrtool.core.frames import FrameStream
+from nrtool.core.geometry import SensorGeometry
+from nrtool.errors import ReaderError
+
+__all__ = ["DEFAULT_CHUNK_EVENTS", "DEFAULT_CHUNK_FRAMES", "Recording", "StreamInfo", "StreamKind"]
+
+StreamKind = Literal["events", "frames", "imu", "triggers", "other"]
+
+#: Default chunk sizes: bounded memory (≈ 13 MB of events, a few dozen frames).
+DEFAULT_CHUNK_EVENTS = 1_000_000
+DEFAULT_CHUNK_FRAMES = 32
+
+
+@dataclass(frozen=True, slots=True)
+class StreamInfo:
+    """Metadata of one stream (topic) of a recording.
+
+    Attributes:
+        name: stream or topic name (``"events"``, ``"/dvs/events"``, …).
+        kind: what it carries.
+        count: number of events (event streams) or frames (frame streams) or messages; None if
+            unknown without a full read.
+        sensor: pixel array size, or None.
+        t_start_us: first timestamp in µs, or None.
+        t_end_us: last timestamp in µs, or None.
+        n_on: number of ON events (event streams), or None.
+        n_off: number of OFF events (event streams), or None.
+        msg_type: the message or data type (e.g. ``"dvs_msgs/msg/EventArray"``), or None.
+        extra: any further metadata (camera name, encoding, …).
+    """
+
+    name: str
+    kind: StreamKind
+    count: int | None = None
+    sensor: SensorGeometry | None = None
+    t_start_us: int | None = None
+    t_end_us: int | None = None
+    n_on: int | None = None
+    n_off: int | None = None
+    msg_type: str | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        """Return the ``nrtool inspect --json`` object of this stream."""
+        return {
+            "name": self.name,
+            "kind": self.kind,
+            "count": self.count,
+            "width": self.sensor.width if self.sensor else None,
+            "height": self.sensor.height if self.sensor else None,
+            "t_start_us": self.t_start_us,
+            "t_end_us": self.t_end_us,
+            "n_on": self.n_on,
+            "n_off": self.n_off,
+            "msg_type": self.msg_type,
+        }
+
+
+class Recording(ABC):
+    """An opened recording. Use as a context manager; streams are read lazily.
+
+    Attributes:
+        path: the file or directory.
+        format: format name (``"nrtool-hdf5"``, ``"aedat4"``, ``"rosbag2"``, …).
+    """
+
+    format: str = "unknown"
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+
+    # --- metadata ---------------------------------------------------------------------------
+    @property
+    @abstractmethod
+    def streams(self) -> list[StreamInfo]:
+        """All streams of the recording."""
+
+    def streams_of(self, kind: StreamKind) -> list[StreamInfo]:
+        """The streams of one kind."""
+        return [s for s in self.streams if s.kind == kind]
+
+    def _pick(self, kind: StreamKind, stream: str | None) -> StreamInfo:
+        cands = self.streams_of(kind)
+        if stream is not None:
+            for s in cands:
+                if s.name == stream:
+                    return s
+            names = ", ".join(s.name for s in cands) or "none"
+            msg = f"{self.path}: no {kind} stream {stream!r}; {kind} streams: {names}"
+            raise ReaderError(msg)
+        if not cands:
+            msg = f"{self.path}: the recording has no {kind} stream"
+            raise ReaderError(msg)
+        return cands[0]
+
+    @property
+    def metadata(self) -> dict[str, Any]:
+        """Format-level metadata (attributes, header fields)."""
+        return {}
+
+    # --- payload ----------------------------------------------------------------------------
+    def events(
+        self,
+        stream: str | None = None,
+        *,
+        start_us: int | None = None,
+        stop_us: int | None = None,
+        chunk_size: int = DEFAULT_CHUNK_EVENTS,
+    ) -> Iterator[EventArray]:
+        """Yield events of one stream in time-ordered chunks of at most ``chunk_size``."""
+        info = self._pick("events", stream)
+        yield from self._iter_events(info, start_us, stop_us, chunk_size)
+
+    def frames(
+        self,
+        stream: str | None = None,
+        *,
+        start_us: int | None = None,
+        stop_us: int | None = None,
+        chunk_size: int = DEFAULT_CHUNK_FRAMES,
+    ) -> Iterator[FrameStream]:
+        """Yield frames of one stream in chunks of at most ``chunk_size`` frames."""
+        info = self._pick("frames", stream)
+        yield from self._iter_frames(info, start_us, stop_us, chunk_size)
+
+    def _iter_events(
+        self, info: StreamInfo, start_us: int | None, stop_us: int | None, chunk_size: int
+    ) -> Iterator[EventArray]:
+        msg = f"{self.path}: {self.format} reader has no event streams"
+        raise ReaderError(msg)
+
+    def _iter_frames(
+        self, info: StreamInfo, start_us: int | None, stop_us: int | None, chunk_size: int
+    ) -> Iterator[FrameStream]:
+        msg = f"{self.path}: {self.format} reader has no frame streams"
+        raise ReaderError(msg)
+
+    def read_events(
+        self, stream: str | None = None, *, start_us: int | None = None, stop_us: int | None = None
+    ) -> EventArray:
+        """Read a whole event stream (or window) into one array."""
+        info = self._pick("events", stream)
+        parts = list(self._iter_events(info, start_us, stop_us, DEFAULT_CHUNK_EVENTS))
+        if not parts:
+            sensor = info.sensor or SensorGeometry(1, 1)
+            return EventArray.empty(sensor)
+        return parts[0] if len(parts) == 1 else EventArray.concat(parts)
+
+    def read_frames(
+        self, stream: str | None = None, *, start_us: int | None = None, stop_us: int | None = None
+    ) -> FrameStream:
+        """Read a whole frame stream (or window) into one block."""
+        info = self._pick("frames", stream)
+        parts = list(self._iter_frames(info, start_us, stop_us, DEFAULT_CHUNK_FRAMES))
+        if not parts:
+            msg = f"{self.path}: frame stream {info.name!r} has no frames in the window"
+            raise ReaderError(msg)
+        return parts[0] if len(parts) == 1 else FrameStream.concat(parts)
+
+    # --- lifecycle --------------------------------------------------------------------------
+    def close(self) -> None:  # noqa: B027 - optional hook, most readers hold nothing open
+        """Release file handles."""
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({str(self.path)!r}, streams={len(self.streams)})"
+
+
+def window_slice(t: np.ndarray[Any, Any], start_us: int | None, stop_us: int | None) -> slice:
+    """Index slice of sorted int64 µs timestamps ``t`` within ``[start_us, stop_us)``."""
+    i0 = 0 if start_us is None else int(np.searchsorted(t, start_us, side="left"))
+    i1 = len(t) if stop_us is None else int(np.searchsorted(t, stop_us, side="left"))
+    return slice(i0, max(i0, i1))
