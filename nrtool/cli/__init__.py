@@ -60,9 +60,9 @@ def _root(
 
 def _register() -> None:
     # Each command group lives in its own module and adds itself here.
-    from nrtool.cli import bench, emulate, ingest, snn
+    from nrtool.cli import bench, emulate, ingest, sim, snn
 
-    for mod in (emulate, ingest, snn, bench):
+    for mod in (emulate, ingest, snn, sim, bench):
         mod.register(app)
 
 
@@ -78,12 +78,17 @@ def _fail(message: str) -> None:
     )
 
 
-def main(argv: list[str] | None = None) -> None:
-    """Run the CLI with the error boundary (entry point of the ``nrtool`` script)."""
+def main(argv: list[str] | None = None, *, root: typer.Typer | None = None) -> None:
+    """Run the CLI with the error boundary (entry point of the ``nrtool`` script).
+
+    Args:
+        argv: arguments without the program name (default: ``sys.argv[1:]``).
+        root: the typer app to run (default: nrtool's; tests pass their own).
+    """
     args = sys.argv[1:] if argv is None else argv
     debug = "--debug" in args
     try:
-        app(args=args, prog_name="nrtool")
+        (root or app)(args=args, prog_name="nrtool")
     except NrtoolError as err:
         if debug:
             raise

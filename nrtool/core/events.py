@@ -68,7 +68,10 @@ class EventArray:
             raise ValueError(msg)
         if n > 1 and bool(np.any(t[1:] < t[:-1])):
             bad = int(np.argmax(t[1:] < t[:-1])) + 1
-            msg = f"EventArray.t must be non-decreasing; t[{bad}]={t[bad]} < t[{bad - 1}]={t[bad - 1]}"
+            msg = (
+                f"EventArray.t must be non-decreasing; "
+                f"t[{bad}]={t[bad]} < t[{bad - 1}]={t[bad - 1]}"
+            )
             raise ValueError(msg)
         if n:
             if int(x.max()) >= self.sensor.width or int(y.max()) >= self.sensor.height:
@@ -191,7 +194,8 @@ class EventArray:
         return self[i0:i1]
 
     def __getitem__(self, key: slice) -> EventArray:
-        if not isinstance(key, slice) or (key.step not in (None, 1)):
+        k: object = key
+        if not isinstance(k, slice) or (key.step not in (None, 1)):
             msg = "EventArray supports only contiguous slices; use select(mask) otherwise"
             raise TypeError(msg)
         return EventArray(self.x[key], self.y[key], self.t[key], self.p[key], self.sensor)

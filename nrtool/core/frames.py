@@ -81,7 +81,8 @@ class FrameStream:
         return SensorGeometry(int(self.frames.shape[2]), int(self.frames.shape[1]))
 
     def __getitem__(self, key: slice) -> FrameStream:
-        if not isinstance(key, slice):
+        k: object = key
+        if not isinstance(k, slice):
             msg = "FrameStream supports only slices"
             raise TypeError(msg)
         return FrameStream(self.frames[key], self.t[key], self.color)

@@ -26,7 +26,9 @@ class SensorGeometry:
     height: int
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.width, int) and isinstance(self.height, int)):
+        w: object = self.width
+        h: object = self.height
+        if not (isinstance(w, int) and isinstance(h, int)):
             msg = f"SensorGeometry width/height must be int, got {self.width!r}×{self.height!r}"
             raise TypeError(msg)
         if self.width <= 0 or self.height <= 0 or self.width > 65536 or self.height > 65536:

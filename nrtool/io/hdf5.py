@@ -23,6 +23,7 @@ so an interrupted write never leaves a file that looks complete.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from collections.abc import Iterator, Mapping
@@ -258,7 +259,7 @@ class Hdf5EventWriter:
             h5.attrs[k] = _attr_value(v)
         h5.close()
         self._h5 = None
-        os.replace(self._tmp, self.path)
+        self._tmp.replace(self.path)
 
     def abort(self) -> None:
         """Discard the partial file."""
@@ -320,7 +321,7 @@ class NrtoolHdf5Recording(Recording):
         version = int(a.get("format_version", 0))
         if version > FORMAT_VERSION:
             self._h5.close()
-            msg = f"{self.path}: format_version {version} is newer than this nrtool ({FORMAT_VERSION})"
+            msg = f"{self.path}: format_version {version} is newer than nrtool's {FORMAT_VERSION}"
             raise ReaderError(msg)
         try:
             self.sensor = SensorGeometry(int(a["width"]), int(a["height"]))
@@ -337,10 +338,8 @@ class NrtoolHdf5Recording(Recording):
         for k, v in self._h5.attrs.items():
             val = _decode_attr(v)
             if isinstance(val, str) and val[:1] in "[{":
-                try:
+                with contextlib.suppress(json.JSONDecodeError):
                     val = json.loads(val)
-                except json.JSONDecodeError:
-                    pass
             out[k] = val
         return out
 

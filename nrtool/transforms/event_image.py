@@ -1,5 +1,6 @@
-"""Event images: accumulation from event streams, binary erosion (stage E′), resize and rate map
-(stage P) — ``algorithms.md`` §3–§4.
+"""Event images, binary erosion (stage E′), resize and rate map (stage P).
+
+Implements ``algorithms.md`` §3–§4 and the accumulation of real events into event images.
 
 An event image is ``int8 (H, W)`` with +1 = ON, −1 = OFF, 0 = none. When a pixel (or a target cell
 after resizing) holds both polarities, **ON wins** (spec §4, Flag A6), unless another
@@ -39,7 +40,7 @@ RESIZE_MODES: tuple[str, ...] = ("max", "nearest", "linear_label")
 
 
 def _accumulate(
-    flat: NDArray[np.int64], p: NDArray[np.uint8], size: int, rule: PolarityRule
+    flat: NDArray[np.int64], p: NDArray[np.uint8], size: int, rule: str
 ) -> NDArray[np.int8]:
     """Reduce events at linear indices ``flat`` (time-ordered) into ``size`` int8 labels."""
     if rule == "on_wins":
@@ -140,7 +141,7 @@ def binary_erosion(image: NDArray[np.int8], size: int) -> NDArray[np.int8]:
 
 
 def resize_event_image(
-    image: NDArray[np.int8], out_hw: tuple[int, int], mode: ResizeMode = "max"
+    image: NDArray[np.int8], out_hw: tuple[int, int], mode: ResizeMode | str = "max"
 ) -> NDArray[np.int8]:
     """Resize an event image to the SNN input size (``algorithms.md`` §4, Flag A6).
 
@@ -159,14 +160,15 @@ def resize_event_image(
     Returns:
         int8, shape ``out_hw``.
     """
-    img = np.asarray(image)
+    img: NDArray[np.int8] = np.asarray(image, dtype=np.int8)
     oh, ow = int(out_hw[0]), int(out_hw[1])
     if img.shape == (oh, ow):
         return img.astype(np.int8, copy=True)
     if mode == "nearest":
         rows = (np.arange(oh) * img.shape[0]) // oh
         cols = (np.arange(ow) * img.shape[1]) // ow
-        return img[rows[:, None], cols[None, :]].astype(np.int8)
+        picked: NDArray[np.int8] = img[rows[:, None], cols[None, :]]
+        return picked.astype(np.int8)
     import cv2
 
     if mode == "max":
@@ -175,7 +177,8 @@ def resize_event_image(
         return np.where(on > 0, 1, np.where(off > 0, -1, 0)).astype(np.int8)
     if mode == "linear_label":
         lin = cv2.resize(img.astype(np.float32), (ow, oh), interpolation=cv2.INTER_LINEAR)
-        return np.clip(np.rint(lin), -1, 1).astype(np.int8)
+        out: NDArray[np.int8] = np.clip(np.rint(lin), -1, 1).astype(np.int8)
+        return out
     msg = f"resize mode must be one of {RESIZE_MODES}, got {mode!r}"
     raise ValueError(msg)
 
