@@ -169,6 +169,10 @@ class Hdf5EventWriter:
         """Events written so far."""
         return self._n
 
+    def update_attrs(self, attrs: Mapping[str, Any]) -> None:
+        """Add or replace root attributes written at :meth:`close` (e.g. final counts)."""
+        self._attrs.update(attrs)
+
     def _file(self) -> h5py.File:
         if self._h5 is None:
             msg = "Hdf5EventWriter is not open (use it as a context manager)"
@@ -464,9 +468,13 @@ def frames_chunks(path: str | Path) -> Iterator[FrameStream]:
 
 
 def open_hdf5(path: str | Path) -> Recording:
-    """Open an HDF5 recording in nrtool's layout.
+    """Open an HDF5 recording: nrtool's layout here, foreign layouts in ``hdf5_layouts``.
 
-    Other layouts (DSEC, v2e, MVSEC, event_utils) are recognised by ``nrtool.io`` readers of
-    their own; this entry point handles nrtool's.
+    DSEC, v2e, event_utils and MVSEC files are recognised by their datasets and read by
+    :class:`nrtool.io.hdf5_layouts.ForeignHdf5Recording`.
     """
-    return NrtoolHdf5Recording(path)
+    if is_nrtool_hdf5(path):
+        return NrtoolHdf5Recording(path)
+    from nrtool.io.hdf5_layouts import ForeignHdf5Recording
+
+    return ForeignHdf5Recording(path)

@@ -1,0 +1,382 @@
+"""Emulate a whole recording into nrtool's HDF5 events (what ``nrtool emulate`` runs).
+
+Streaming: frames are read, emulated and written chunk by chunk (bounded memory). Outputs are
+written under temporary names and renamed when complete. The HDF5 file carries, besides the
+format attributes of :mod:`nrtool.io.hdf5`: ``source`` (input path), ``source_sha256`` (of the
+file; for a folder, of every file's relative name and content, sorted), ``source_format``,
+``method``, ``params_json`` (every parameter of the method's config, JSON), ``erosion``,
+``size`` (output ``WxH``), ``input_size``, ``resize_mode``, ``seed``, ``start_s``/``stop_s``
+(seconds from the first frame, or -1), ``fps_override`` (-1 if none), ``n_frames`` and
+``n_images``.
+
+Optional side outputs: a preview video (events over the dimmed input frames, ON red, OFF blue,
+at the input resolution) and PNG event images (gray coded: 255 ON, 0 OFF, 128 none; named
+``event_<frame index>.png``, with a ``timestamps.txt`` of ``t path`` lines in seconds).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from nrtool.core.frames import EventImageStack, FrameStream
+from nrtool.core.geometry import SensorGeometry
+from nrtool.core.seeding import stage_rng
+from nrtool.emulate.pipeline import check_options, emulate_chunks, make_emulator
+from nrtool.errors import ConfigError, ReaderError, WriterError
+from nrtool.io.base import Recording
+from nrtool.transforms.event_image import ResizeMode
+
+__all__ = ["EmulationSummary", "emulate_file", "open_frames", "source_digest"]
+
+#: BGR colours of the preview (ON red, OFF blue, as v2e and AirSim draw them).
+ON_BGR = (0, 0, 255)
+OFF_BGR = (255, 0, 0)
+
+
+@dataclass(frozen=True, slots=True)
+class EmulationSummary:
+    """What :func:`emulate_file` did.
+
+    Attributes:
+        output: the HDF5 file written.
+        method: registry name of the method.
+        n_frames: input frames read.
+        n_images: event images produced (frame transitions; M5 also the first frame).
+        n_events: events written; ``n_on`` + ``n_off``.
+        n_on: ON events.
+        n_off: OFF events.
+        duration_s: time spanned by the frames read (first to last), seconds.
+        wall_s: processing time, seconds.
+        input_size: frame size.
+        output_size: event sensor size.
+        preview: the preview video, or None.
+        images_dir: the PNG folder, or None.
+    """
+
+    output: Path
+    method: str
+    n_frames: int
+    n_images: int
+    n_events: int
+    n_on: int
+    n_off: int
+    duration_s: float
+    wall_s: float
+    input_size: SensorGeometry
+    output_size: SensorGeometry
+    preview: Path | None
+    images_dir: Path | None
+
+    @property
+    def events_per_s(self) -> float:
+        """Event rate over the recording time (0 when it spans no time)."""
+        return self.n_events / self.duration_s if self.duration_s > 0 else 0.0
+
+
+def source_digest(path: Path) -> str:
+    """sha256 of a file, or of a folder's files (relative name and content, sorted)."""
+
+    def file_hash(p: Path) -> bytes:
+        h = hashlib.sha256()
+        with p.open("rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+        return h.digest()
+
+    if path.is_file():
+        return file_hash(path).hex()
+    h = hashlib.sha256()
+    for p in sorted(q for q in path.rglob("*") if q.is_file()):
+        h.update(p.relative_to(path).as_posix().encode() + b"\0")
+        h.update(file_hash(p))
+    return h.hexdigest()
+
+
+def open_frames(path: Path, fps: float | None = None) -> Recording:
+    """Open any recording that has a frame stream (``fps`` applies to videos and image folders).
+
+    Raises:
+        ReaderError: missing, unreadable, or no frame stream.
+        ConfigError: ``fps`` given for a format with its own timestamps.
+    """
+    from nrtool.io import open_recording
+    from nrtool.io.detect import detect_format
+
+    fmt = detect_format(path)
+    if fmt in ("video", "image-folder"):
+        from nrtool.io.video import ImageFolderRecording, VideoRecording
+
+        rec: Recording = (
+            VideoRecording(path, fps) if fmt == "video" else ImageFolderRecording(path, fps)
+        )
+    else:
+        if fps is not None:
+            msg = f"--fps applies to videos and image folders only; {path} is {fmt}"
+            raise ConfigError(msg)
+        rec = open_recording(path, fmt)
+    if not rec.streams_of("frames"):
+        rec.close()
+        msg = f"{path}: the recording has no frame stream to emulate from"
+        raise ReaderError(msg)
+    return rec
+
+
+class _Preview:
+    """Preview video writer (temp name, renamed on close)."""
+
+    def __init__(self, path: Path, fps: float, size: tuple[int, int]) -> None:
+        self.path = path
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.tmp = path.with_name(f".{path.stem}.{os.getpid()}.partial{path.suffix or '.mp4'}")
+        w, h = size
+        self.writer = cv2.VideoWriter(str(self.tmp), cv2.VideoWriter.fourcc(*"mp4v"), fps, (w, h))
+        if not self.writer.isOpened():
+            msg = f"{path}: OpenCV cannot write a preview video here (mp4v)"
+            raise WriterError(msg)
+        self.size = size
+
+    def write(self, frame: NDArray[np.uint8], image: NDArray[np.int8]) -> None:
+        w, h = self.size
+        if image.shape != (h, w):
+            image = np.asarray(cv2.resize(image, (w, h), interpolation=cv2.INTER_NEAREST), np.int8)
+        out = (frame // 2).astype(np.uint8)
+        out[image > 0] = ON_BGR
+        out[image < 0] = OFF_BGR
+        self.writer.write(out)
+
+    def close(self) -> None:
+        self.writer.release()
+        self.tmp.replace(self.path)
+
+    def abort(self) -> None:
+        self.writer.release()
+        self.tmp.unlink(missing_ok=True)
+
+
+def _png(image: NDArray[np.int8]) -> NDArray[np.uint8]:
+    out = np.full(image.shape, 128, np.uint8)
+    out[image > 0] = 255
+    out[image < 0] = 0
+    return out
+
+
+def emulate_file(
+    input_path: str | Path,
+    output: str | Path,
+    *,
+    method: str = "m1",
+    params: Mapping[str, Any] | None = None,
+    overrides: Iterable[str] = (),
+    erosion: int = 0,
+    size: SensorGeometry | None = None,
+    resize_mode: ResizeMode = "max",
+    start_s: float | None = None,
+    stop_s: float | None = None,
+    fps: float | None = None,
+    seed: int = 0,
+    preview: str | Path | None = None,
+    images_dir: str | Path | None = None,
+    on_start: Callable[[int | None], None] | None = None,
+    on_progress: Callable[[int], None] | None = None,
+) -> EmulationSummary:
+    """Emulate the frames of ``input_path`` and write the events to ``output`` (HDF5).
+
+    Args:
+        input_path: video, image folder or any recording with frames.
+        output: the ``.h5`` file to write.
+        method: emulator registry name (case-insensitive).
+        params: config values of the method.
+        overrides: dotted ``KEY=VALUE`` overrides (``--set``).
+        erosion: ``s_BE`` at input resolution (0 or 1: off).
+        size: output sensor size (OR-pooling); None keeps the input size.
+        resize_mode: resize rule.
+        start_s: first time to emulate, seconds from the first frame.
+        stop_s: end time (exclusive), seconds from the first frame.
+        fps: frame rate for index-based timestamps (videos, image folders).
+        seed: root seed; the emulator's generator is ``stage_rng(seed, "emulate", method)``.
+        preview: optional preview video path.
+        images_dir: optional folder for PNG event images.
+        on_start: called once with the number of frames to expect (None if unknown).
+        on_progress: called with the number of frames of each finished chunk.
+
+    Raises:
+        NrtoolError: bad input, option or output (one-line messages).
+    """
+    from nrtool.io.hdf5 import Hdf5EventWriter
+
+    t_wall = time.perf_counter()
+    src = Path(input_path)
+    out_path = Path(output)
+    if start_s is not None and stop_s is not None and stop_s <= start_s:
+        msg = f"--stop ({stop_s} s) must be after --start ({start_s} s)"
+        raise ConfigError(msg)
+    check_options(erosion, size, resize_mode)
+    key = method.strip().lower()
+    emu = make_emulator(key, params, stage_rng(seed, "emulate", key), overrides)
+    rec = open_frames(src, fps)
+    try:
+        info = rec.streams_of("frames")[0]
+        t0 = info.t_start_us or 0
+        start_us = None if start_s is None else t0 + round(start_s * 1e6)
+        stop_us = None if stop_s is None else t0 + round(stop_s * 1e6)
+        if on_start is not None:
+            on_start(info.count if start_s is None and stop_s is None else None)
+        digest = source_digest(src)
+        current: dict[str, FrameStream] = {}
+
+        def feed() -> Iterator[FrameStream]:
+            for chunk in rec.frames(info.name, start_us=start_us, stop_us=stop_us):
+                current["chunk"] = chunk.to_bgr()
+                yield current["chunk"]
+
+        writer: Hdf5EventWriter | None = None
+        pv: _Preview | None = None
+        png_dir = Path(images_dir) if images_dir is not None else None
+        png_index: list[str] = []
+        n_frames = n_images = n_on = n_off = 0
+        t_first: int | None = None
+        t_last: int | None = None
+        in_size: SensorGeometry | None = None
+        out_size: SensorGeometry | None = None
+        try:
+            for res in emulate_chunks(
+                feed(), emu, erosion=erosion, size=size, resize_mode=resize_mode
+            ):
+                chunk = current["chunk"]
+                if t_first is None and len(chunk):
+                    t_first = int(chunk.t[0])
+                    in_size = chunk.geometry
+                    out_size = size or in_size
+                    attrs = _attrs(
+                        src,
+                        rec,
+                        digest,
+                        emu,
+                        erosion,
+                        out_size,
+                        in_size,
+                        resize_mode,
+                        seed,
+                        start_s,
+                        stop_s,
+                        fps,
+                    )
+                    writer = Hdf5EventWriter(out_path, out_size, attrs)
+                    writer.open()
+                    if preview is not None:
+                        step = np.diff(chunk.t)
+                        rate = 1e6 / float(np.median(step)) if len(step) and step.max() > 0 else 30
+                        pv = _Preview(Path(preview), rate, (in_size.width, in_size.height))
+                    if png_dir is not None:
+                        png_dir.mkdir(parents=True, exist_ok=True)
+                if len(chunk):
+                    t_last = int(chunk.t[-1])
+                if writer is not None:
+                    writer.write_events(res.events)
+                n_on += res.events.n_on
+                n_off += res.events.n_off
+                _side_outputs(res.images, chunk, n_frames, pv, png_dir, png_index)
+                n_frames += res.n_frames
+                n_images += len(res.images)
+                if on_progress is not None:
+                    on_progress(res.n_frames)
+            if writer is None or in_size is None or out_size is None:
+                msg = f"{src}: no frames in the requested window"
+                raise ReaderError(msg)
+            writer.update_attrs({"n_frames": n_frames, "n_images": n_images})
+            writer.close()
+            writer = None
+            if pv is not None:
+                pv.close()
+                pv = None
+            if png_dir is not None:
+                (png_dir / "timestamps.txt").write_text("".join(png_index))
+        finally:
+            if writer is not None:
+                writer.abort()
+            if pv is not None:
+                pv.abort()
+    finally:
+        rec.close()
+    duration = 0.0 if t_first is None or t_last is None else (t_last - t_first) / 1e6
+    return EmulationSummary(
+        out_path,
+        emu.name,
+        n_frames,
+        n_images,
+        n_on + n_off,
+        n_on,
+        n_off,
+        duration,
+        time.perf_counter() - t_wall,
+        in_size,
+        out_size,
+        Path(preview) if preview is not None else None,
+        png_dir,
+    )
+
+
+def _attrs(
+    src: Path,
+    rec: Recording,
+    digest: str,
+    emu: Any,
+    erosion: int,
+    out_size: SensorGeometry,
+    in_size: SensorGeometry,
+    resize_mode: str,
+    seed: int,
+    start_s: float | None,
+    stop_s: float | None,
+    fps: float | None,
+) -> dict[str, Any]:
+    return {
+        "source": str(src),
+        "source_sha256": digest,
+        "source_format": rec.format,
+        "method": emu.name,
+        "params_json": json.dumps(emu.config.model_dump(), sort_keys=True),
+        "erosion": int(erosion),
+        "size": str(out_size),
+        "input_size": str(in_size),
+        "resize_mode": resize_mode,
+        "seed": int(seed),
+        "start_s": -1.0 if start_s is None else float(start_s),
+        "stop_s": -1.0 if stop_s is None else float(stop_s),
+        "fps_override": -1.0 if fps is None else float(fps),
+    }
+
+
+def _side_outputs(
+    images: EventImageStack,
+    chunk: FrameStream,
+    frames_before: int,
+    pv: _Preview | None,
+    png_dir: Path | None,
+    png_index: list[str],
+) -> None:
+    if pv is None and png_dir is None:
+        return
+    # Each image carries its current frame's time; find that frame in this chunk.
+    pos = np.searchsorted(chunk.t, images.t, side="left")
+    for k in range(len(images)):
+        i = int(min(pos[k], len(chunk) - 1))
+        if pv is not None:
+            pv.write(np.asarray(chunk.frames[i]), images.images[k])
+        if png_dir is not None:
+            name = f"event_{frames_before + i:06d}.png"
+            if not cv2.imwrite(str(png_dir / name), _png(images.images[k])):
+                msg = f"{png_dir / name}: cannot write PNG"
+                raise WriterError(msg)
+            png_index.append(f"{images.t[k] / 1e6:.6f} {name}\n")

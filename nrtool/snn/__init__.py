@@ -1,0 +1,40 @@
+"""Stages S and N: Poisson encoding and the convolutional LIF network in BindsNET semantics.
+
+``algorithms.md`` §4–§6. Public entry points: :class:`SnnConfig`, :func:`build_network`,
+:func:`make_backend`, :func:`present` / :class:`SnnRunner`, :func:`encode`. Torch is imported
+only by :mod:`nrtool.snn.torch_backend`, when the torch backend is asked for.
+"""
+
+from nrtool.snn.backends import NumbaBackend, NumpyBackend, RunResult, make_backend
+from nrtool.snn.config import PRESETS, LayerConfig, NeuronConfig, SnnConfig
+from nrtool.snn.encode import SaturationWarning, SpikeTrains, encode, trains_from_dense
+from nrtool.snn.functional import LIFParams, LIFState, NetworkState, lif_params, lif_step
+from nrtool.snn.networks import NETWORKS, NetworkSpec, build_network, conv_out
+from nrtool.snn.runner import SnnRunner, preprocess, present
+
+__all__ = [
+    "NETWORKS",
+    "PRESETS",
+    "LIFParams",
+    "LIFState",
+    "LayerConfig",
+    "NetworkSpec",
+    "NetworkState",
+    "NeuronConfig",
+    "NumbaBackend",
+    "NumpyBackend",
+    "RunResult",
+    "SaturationWarning",
+    "SnnConfig",
+    "SnnRunner",
+    "SpikeTrains",
+    "build_network",
+    "conv_out",
+    "encode",
+    "lif_params",
+    "lif_step",
+    "make_backend",
+    "preprocess",
+    "present",
+    "trains_from_dense",
+]

@@ -1,0 +1,110 @@
+"""The HDF5 file written by ``nrtool snn`` (one row per presentation).
+
+Layout (``format = "nrtool-snn"``, ``format_version = 1``)::
+
+    /steps/t_us              int64   (n,)            image timestamp, µs
+    /steps/activation        float32 (n, H, W)       activation map a ∈ [0, 1]
+    /steps/fst_ms            float32 (n, H, W)       first-spike times, ms (inf = silent)
+    /steps/obstacle_mask     bool    (n, H, W)       obstacle points
+    /steps/output_spikes     bool    (n, T, C, H, W) output raster
+    /steps/phi_img_raw       float64 (n, 2)          (u, v) before clipping
+    /steps/phi_img_clipped   float64 (n, 2)          after clipping
+    /steps/phi_img           float64 (n, 2)          clipped and history-averaged
+    /steps/phi_ee            float64 (n, 3)          end-effector frame (x, y, z)
+    /steps/n_input_events    int64   (n,)            raw events in the image's window
+    /steps/n_active_pixels   int64   (n,)            nonzero pixels of the SNN input image
+    /steps/layer_counts      int64   (n, L + 1)      spikes per layer, input first
+    /steps/synops            int64   (n,)            synaptic additions
+    /steps/compute_ms        float64 (n,)            encode + network time per presentation
+    root attributes: format, format_version, producer, source, backend, device, seed,
+        weight_seed, layer_names (JSON), config_json (the full snn + decode config).
+
+Written to a temporary name in the destination folder and renamed when complete.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+from numpy.typing import NDArray
+
+from nrtool.errors import ReaderError, WriterError
+
+__all__ = ["FORMAT_NAME", "FORMAT_VERSION", "read_snn_h5", "write_snn_h5"]
+
+FORMAT_NAME = "nrtool-snn"
+FORMAT_VERSION = 1
+
+
+def write_snn_h5(
+    path: str | Path, steps: Mapping[str, NDArray[Any]], attrs: Mapping[str, Any]
+) -> Path:
+    """Write the per-step datasets and attributes atomically.
+
+    Args:
+        path: destination file.
+        steps: name → array with the presentation index first.
+        attrs: root attributes (str, numbers; dicts and lists are stored as JSON).
+
+    Raises:
+        WriterError: the file cannot be written.
+    """
+    from nrtool import __version__
+
+    dest = Path(path)
+    tmp = dest.with_name(f".{dest.name}.tmp-{os.getpid()}")
+    try:
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        with h5py.File(tmp, "w") as f:
+            f.attrs["format"] = FORMAT_NAME
+            f.attrs["format_version"] = FORMAT_VERSION
+            f.attrs["producer"] = f"nrtool {__version__}"
+            for k, v in attrs.items():
+                f.attrs[k] = json.dumps(v) if isinstance(v, (dict, list, tuple)) else v
+            g = f.create_group("steps")
+            for name, arr in steps.items():
+                a = np.asarray(arr)
+                big = a.ndim >= 3 and a.size > 4096
+                g.create_dataset(name, data=a, compression="gzip" if big else None, shuffle=big)
+        tmp.replace(dest)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        msg = f"{dest}: cannot write ({err})"
+        raise WriterError(msg) from err
+    return dest
+
+
+def read_snn_h5(path: str | Path) -> tuple[dict[str, NDArray[Any]], dict[str, Any]]:
+    """Read a file written by :func:`write_snn_h5`.
+
+    Returns:
+        ``(steps, attrs)``; JSON attributes are decoded.
+
+    Raises:
+        ReaderError: not such a file.
+    """
+    p = Path(path)
+    try:
+        with h5py.File(p, "r") as f:
+            if f.attrs.get("format") != FORMAT_NAME:
+                msg = f"{p}: not an nrtool snn output (format != {FORMAT_NAME!r})"
+                raise ReaderError(msg)
+            steps = {k: np.asarray(v[()]) for k, v in f["steps"].items()}
+            attrs: dict[str, Any] = {}
+            for k, v in f.attrs.items():
+                val = v.decode() if isinstance(v, bytes) else v
+                if isinstance(val, str) and val[:1] in "[{":
+                    with contextlib.suppress(json.JSONDecodeError):
+                        val = json.loads(val)
+                attrs[k] = val
+    except OSError as err:
+        msg = f"{p}: not a readable HDF5 file ({err})"
+        raise ReaderError(msg) from err
+    return steps, attrs

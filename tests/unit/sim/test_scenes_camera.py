@@ -1,0 +1,126 @@
+import hashlib
+
+import numpy as np
+import pytest
+
+from nrtool.sim import (
+    BACKGROUNDS,
+    AssetCache,
+    CameraConfig,
+    ObstacleSpec,
+    SceneBuilder,
+    SceneSpec,
+    World,
+    WristCamera,
+)
+from nrtool.sim._pybullet import pb
+from nrtool.sim.loop import TOOL_ROTATION
+from nrtool.sim.scenes import ObstacleMotionSpec
+
+pytestmark = pytest.mark.sim
+
+EYE = np.array([0.0, 0.0, 0.40])
+
+
+def _render(asset_dir, scene: SceneSpec, seed: int = 0, noise: float = 0.007) -> np.ndarray:
+    with World() as world:
+        built = SceneBuilder(world.cid, AssetCache(asset_dir)).build(scene)
+        cam = WristCamera(
+            world.cid,
+            CameraConfig(noise_std=noise),
+            built.lighting,
+            np.random.default_rng(seed),
+        )
+        return cam.render(EYE, TOOL_ROTATION)
+
+
+def test_camera_geometry():
+    cfg = CameraConfig()
+    assert (cfg.width, cfg.height, cfg.rate_hz) == (160, 120, 30.0)
+    assert cfg.vfov_deg == pytest.approx(54.9, abs=0.05)
+
+
+def test_camera_renders_the_obstacle_deterministically(asset_dir):
+    ob = ObstacleSpec(shape="buckyball", color="red", position=(0.38, 0.0, 0.4725))
+    with_ob = SceneSpec(background="empty", obstacles=(ob,))
+    a = _render(asset_dir, with_ob, seed=1)
+    b = _render(asset_dir, with_ob, seed=1)
+    c = _render(asset_dir, with_ob, seed=2)
+    empty = _render(asset_dir, SceneSpec(background="empty"), seed=1)
+    assert a.shape == (120, 160, 3)
+    assert a.dtype == np.uint8
+    assert hashlib.sha256(a.tobytes()).digest() == hashlib.sha256(b.tobytes()).digest()
+    assert not np.array_equal(a, c)  # the pixel noise follows the seed
+    # red obstacle in the image centre: BGR red channel high, blue low
+    centre = a[50:70, 70:90].astype(int)
+    assert centre[..., 2].mean() > 100
+    assert centre[..., 2].mean() > 4 * centre[..., 0].mean()
+    changed = np.abs(a.astype(int) - empty.astype(int)).max(axis=2) > 40
+    assert 0.05 < changed.mean() < 0.6
+
+
+def test_backgrounds_build_and_brightness_order(asset_dir):
+    assert {"empty", "office", "store", "bookstore", "kitchen"} <= set(BACKGROUNDS.names())
+    means = {
+        bg: float(_render(asset_dir, SceneSpec(background=bg), noise=0.0).mean())
+        for bg in ("empty", "office", "store", "kitchen")
+    }
+    assert means["kitchen"] < means["office"] < means["store"]
+    assert means["kitchen"] < 70
+
+
+@pytest.mark.parametrize("shape", ["box", "buckyball", "spiky_sphere", "rock", "cracker_box"])
+def test_obstacles_have_collision_shapes_without_response(asset_dir, shape):
+    with World() as world:
+        b = SceneBuilder(world.cid, AssetCache(asset_dir))
+        body = b.obstacle(ObstacleSpec(shape=shape, color="brick", position=(1.0, 0.0, 0.5)))
+        lo, hi = pb.getAABB(body, physicsClientId=world.cid)
+        size = np.subtract(hi, lo)
+        assert 0.1 < size.max() < 0.25
+        probe = pb.createMultiBody(
+            0,
+            pb.createCollisionShape(pb.GEOM_SPHERE, radius=0.01, physicsClientId=world.cid),
+            basePosition=(1.0, 0.0, 0.5),
+            physicsClientId=world.cid,
+        )
+        pts = pb.getClosestPoints(body, probe, 0.0, physicsClientId=world.cid)
+        assert pts
+        assert min(p[8] for p in pts) < 0
+        pb.stepSimulation(physicsClientId=world.cid)
+        assert not pb.getContactPoints(body, probe, physicsClientId=world.cid)
+
+
+def test_spiky_sphere_has_no_false_penetration_between_spikes(asset_dir):
+    size = 0.18
+    core = size / 2 / 1.6
+    with World() as world:
+        b = SceneBuilder(world.cid, AssetCache(asset_dir))
+        body = b.obstacle(ObstacleSpec(shape="spiky_sphere", position=(0.0, 0.0, 1.0), size=size))
+        # a direction between spikes: the centre of an icosphere(1) face
+        from nrtool.sim.assets import icosphere
+
+        ico = icosphere(1)
+        d = ico.vertices[ico.faces[0]].mean(axis=0)
+        d /= np.linalg.norm(d)
+        probe_r = 0.004
+        pos = np.array([0.0, 0.0, 1.0]) + d * (core * 1.3)
+        probe = pb.createMultiBody(
+            0,
+            pb.createCollisionShape(pb.GEOM_SPHERE, radius=probe_r, physicsClientId=world.cid),
+            basePosition=pos.tolist(),
+            physicsClientId=world.cid,
+        )
+        pts = pb.getClosestPoints(body, probe, 0.05, physicsClientId=world.cid)
+        assert pts
+        assert min(p[8] for p in pts) > 0  # the convex hull would report a penetration
+
+
+def test_obstacle_motion():
+    ob = ObstacleSpec(
+        position=(0.4, 1.0, 0.4),
+        motion=ObstacleMotionSpec(end=(0.4, -0.6, 0.4), speed=0.36, delay_s=0.5),
+    )
+    np.testing.assert_allclose(ob.position_at(0.0), [0.4, 1.0, 0.4])
+    np.testing.assert_allclose(ob.position_at(1.5), [0.4, 1.0 - 0.36, 0.4])
+    np.testing.assert_allclose(ob.position_at(100.0), [0.4, -0.6, 0.4])
+    assert ob.motion_end_s == pytest.approx(0.5 + 1.6 / 0.36)
