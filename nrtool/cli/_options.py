@@ -37,10 +37,17 @@ OutOpt = Annotated[Path, typer.Option("-o", "--output", help="Output file.")]
 
 
 def console() -> Console:
-    """Return a rich console on stdout (imported lazily: rich costs ~50 ms)."""
+    """Return a rich console on stdout (imported lazily: rich costs ~50 ms).
+
+    Output that goes to a file or pipe gets 160 columns, so wide tables are not folded into
+    unreadable slivers (rich assumes 80 when it cannot ask a terminal).
+    """
     from rich.console import Console
 
-    return Console()
+    out = Console()
+    if not out.is_terminal:
+        out = Console(width=max(out.width, 160))
+    return out
 
 
 def err_console() -> Console:

@@ -1,7 +1,8 @@
 """Recordings in, nrtool's HDF5 out: :func:`open_recording` detects the format and opens it.
 
 Readers are registered lazily by name in :data:`READERS`; third-party readers join through the
-``nrtool.readers`` entry-point group. Each reader is a callable ``path -> Recording``.
+``nrtool.readers`` entry-point group. Each reader is a callable ``path -> Recording``. Format
+names are those returned by :func:`detect_format` (see :mod:`nrtool.io.detect`).
 """
 
 from __future__ import annotations
@@ -10,18 +11,36 @@ from collections.abc import Callable
 from pathlib import Path
 
 from nrtool.core.registry import Registry
+from nrtool.io._chunks import ReaderWarning
 from nrtool.io.base import Recording, StreamInfo, StreamKind
 from nrtool.io.detect import detect_format
 
-__all__ = ["READERS", "Recording", "StreamInfo", "StreamKind", "detect_format", "open_recording"]
+__all__ = [
+    "READERS",
+    "ReaderWarning",
+    "Recording",
+    "StreamInfo",
+    "StreamKind",
+    "detect_format",
+    "open_recording",
+]
 
 READERS: Registry[Callable[[Path], Recording]] = Registry("reader", group="nrtool.readers")
 READERS.register_lazy("hdf5", "nrtool.io.hdf5:open_hdf5")
+READERS.register_lazy("hdf5-sequence", "nrtool.io.hdf5_layouts:MvsecSequenceRecording")
 READERS.register_lazy("video", "nrtool.io.video:VideoRecording")
 READERS.register_lazy("image-folder", "nrtool.io.video:ImageFolderRecording")
+READERS.register_lazy("aedat2", "nrtool.io.aedat:Aedat2Recording")
+READERS.register_lazy("aedat3", "nrtool.io.aedat:Aedat3Recording")
+READERS.register_lazy("aedat4", "nrtool.io.aedat:Aedat4Recording")
+READERS.register_lazy("aedat4-dv", "nrtool.io.aedat:Aedat4DvRecording")
+READERS.register_lazy("ecd", "nrtool.io.ecd:EcdRecording")
+READERS.register_lazy("rosbag1", "nrtool.io.rosbag:open_rosbag")
+READERS.register_lazy("rosbag2", "nrtool.io.rosbag:open_rosbag")
+READERS.register_lazy("mcap", "nrtool.io.mcap:McapRecording")
 
 
-def open_recording(path: str | Path, format: str | None = None) -> Recording:  # noqa: A002
+def open_recording(path: str | Path, format: str | None = None) -> Recording:
     """Open any supported recording.
 
     Args:

@@ -2,7 +2,7 @@
 
 Layout (version 1)::
 
-    /events/x  uint16 (n,)   chunked, gzip-compressed, shuffled
+    /events/x  uint16 (n,)   chunked, byte-shuffled and compressed (Blosc-LZ4 by default)
     /events/y  uint16 (n,)
     /events/t  int64  (n,)   µs
     /events/p  uint8  (n,)   1 = ON, 0 = OFF
@@ -16,6 +16,12 @@ Layout (version 1)::
 The ``events/{x,y,t,p}`` group is what DSEC-style readers (tonic, dsec tools) expect; t is int64
 instead of DSEC's uint32 + ``t_offset`` so that absolute µs timestamps survive (a ``t_offset`` of
 0 is written for those readers).
+
+Compression: Blosc with LZ4 and byte shuffling by default (the filter DSEC uses, through the
+``hdf5plugin`` package, which nrtool depends on and imports before opening any file). It reads
+at over 100 M events/s on one core, about 3.5× gzip's 33 M events/s, for a file about 1.4× the
+size of gzip's. ``compression="gzip"`` gives files that any HDF5 tool reads without plugins;
+``"lzf"`` and ``"none"`` are also available.
 
 Files are written under a temporary name in the destination folder and renamed when complete,
 so an interrupted write never leaves a file that looks complete.
@@ -32,6 +38,7 @@ from types import TracebackType
 from typing import Any, Self
 
 import h5py
+import hdf5plugin
 import numpy as np
 from numpy.typing import NDArray
 
@@ -48,6 +55,7 @@ from nrtool.io.base import (
 )
 
 __all__ = [
+    "COMPRESSIONS",
     "FORMAT_NAME",
     "FORMAT_VERSION",
     "Hdf5EventWriter",
@@ -68,6 +76,21 @@ _COLUMNS: tuple[tuple[str, type[np.generic]], ...] = (
     ("t", np.int64),
     ("p", np.uint8),
 )
+
+
+COMPRESSIONS = ("blosc-lz4", "gzip", "lzf", "none")
+
+
+def _filter_kwargs(compression: str | None) -> dict[str, Any]:
+    """h5py ``create_dataset`` keyword arguments for a compression name."""
+    if compression in (None, "none"):
+        return {}
+    if compression == "blosc-lz4":
+        return dict(hdf5plugin.Blosc(cname="lz4", clevel=5, shuffle=hdf5plugin.Blosc.SHUFFLE))
+    if compression in ("gzip", "lzf"):
+        return {"compression": compression, "shuffle": True}
+    msg = f"compression must be one of {', '.join(COMPRESSIONS)}, got {compression!r}"
+    raise WriterError(msg)
 
 
 def _producer() -> str:
@@ -95,7 +118,7 @@ class Hdf5EventWriter:
         sensor: pixel array size of the events.
         attrs: extra root attributes (``source``, ``method``, ``params``…); non-scalars are
             stored as JSON strings.
-        compression: h5py compression filter (``"gzip"``, ``"lzf"`` or None).
+        compression: ``"blosc-lz4"`` (default), ``"gzip"``, ``"lzf"`` or ``"none"``/None.
         overwrite: replace an existing file; otherwise an existing file is an error.
     """
 
@@ -105,13 +128,13 @@ class Hdf5EventWriter:
         sensor: SensorGeometry,
         attrs: Mapping[str, Any] | None = None,
         *,
-        compression: str | None = "gzip",
+        compression: str | None = "blosc-lz4",
         overwrite: bool = True,
     ) -> None:
         self.path = Path(path)
         self.sensor = sensor
         self._attrs = dict(attrs or {})
-        self._compression = compression
+        self._filters = _filter_kwargs(compression)
         if self.path.exists() and not overwrite:
             msg = f"{self.path}: file exists (pass overwrite=True or choose another name)"
             raise WriterError(msg)
@@ -159,8 +182,7 @@ class Hdf5EventWriter:
                 maxshape=(None,),
                 dtype=dt,
                 chunks=(_CHUNK,),
-                compression=self._compression,
-                shuffle=self._compression is not None,
+                **self._filters,
             )
         g.create_dataset("t_offset", data=np.int64(0))
 
@@ -227,7 +249,7 @@ class Hdf5EventWriter:
                 maxshape=(None, *shape),
                 dtype=np.uint8,
                 chunks=(1, *shape),
-                compression=self._compression,
+                **self._filters,
             )
             g.create_dataset("t", shape=(0,), maxshape=(None,), dtype=np.int64, chunks=(1024,))
             g.attrs["color"] = frames.color

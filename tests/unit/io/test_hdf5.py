@@ -111,6 +111,26 @@ def test_streaming_writer_is_atomic(tmp_path: Path, rng: np.random.Generator) ->
         Hdf5EventWriter(out, sensor, overwrite=False)
 
 
+@pytest.mark.parametrize("compression", ["blosc-lz4", "gzip", "lzf", "none", None])
+def test_compression_options(tmp_path: Path, rng: np.random.Generator, compression: str | None) -> None:
+    sensor = SensorGeometry(346, 260)
+    ev = make_events(rng, 20_000, sensor, 1_000_000)
+    p = tmp_path / f"{compression}.h5"
+    with Hdf5EventWriter(p, sensor, compression=compression) as w:
+        w.write_events(ev)
+    assert read_events_h5(p).equals(ev)
+    with h5py.File(p, "r") as h5:
+        filters = h5["events/t"]._filters
+    if compression == "blosc-lz4":
+        assert "32001" in filters  # the registered Blosc filter id
+    elif compression in ("gzip", "lzf"):
+        assert compression in filters and "shuffle" in filters
+    else:
+        assert not filters
+    with pytest.raises(WriterError, match="compression must be one of"):
+        Hdf5EventWriter(tmp_path / "x.h5", sensor, compression="zip")
+
+
 def test_reader_errors(tmp_path: Path) -> None:
     with h5py.File(tmp_path / "other.h5", "w") as h5:
         h5["foo"] = [1, 2]

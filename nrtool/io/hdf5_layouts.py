@@ -1,0 +1,592 @@
+"""Foreign HDF5 event layouts: DSEC, v2e, event_utils, MVSEC (full and window excerpts).
+
+``formats.md`` §9. The layout is detected from the datasets present (never from the file name):
+
+==================  ==========================================================================
+layout              datasets
+==================  ==========================================================================
+``dsec``            group ``events`` with ``x, y, t, p``; ``t`` uint32 µs plus a ``t_offset``
+                    scalar (root or group); ``ms_to_idx`` speeds up windows. 640×480.
+``event_utils``     ``events/xs, ys, ts`` (float64 s), ``ps`` (bool); ``images/image%09d`` with
+                    attribute ``timestamp`` (s); root attribute ``sensor_resolution`` (H, W).
+``v2e``             dataset ``events`` (N, 4) unsigned ``[t µs, x, y, p]``; optional ``frame``
+                    (n, H, W) uint8 with ``frame_ts`` (µs).
+``mvsec-excerpt``   ``events`` float64 (N, 4) ``[x, y, t s, p ±1]``; ``image1``/``image2`` the
+                    frames bounding the window at ``start``/``stop`` (s). 346×260.
+``mvsec``           ``davis/{left,right}/events`` float64 (N, 4) ``[x, y, t s, p ±1]``,
+                    ``image_raw`` (n, 260, 346) with ``image_raw_ts`` (s).
+``table-xytp``      any other (N, 4) ``events`` table: the time column is the one that is
+                    non-decreasing (column 2: ``[x, y, t, p]``, column 0: ``[t, x, y, p]``);
+                    seconds when fractional, else µs.
+==================  ==========================================================================
+
+Float seconds are converted to µs by rounding (``core.units.s_to_us``). Reading is by row
+slices of at most the chunk size, and time windows are found by binary search on the time
+dataset (or DSEC's ``ms_to_idx``), so neither memory nor seek time grows with the file.
+
+DSEC files are Blosc-compressed: ``hdf5plugin`` (a dependency of nrtool) is imported before
+any file is opened, so its filters (Blosc, Blosc2, Zstd, LZ4, bitshuffle, …) are available.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from nrtool.core.events import EventArray
+from nrtool.core.frames import ColorOrder, FrameStream
+from nrtool.core.geometry import SensorGeometry
+from nrtool.core.units import s_to_us
+from nrtool.errors import ReaderError
+from nrtool.io._chunks import EventChunker, warn_reader
+from nrtool.io.base import Recording, StreamInfo, window_slice
+
+__all__ = ["ForeignHdf5Recording", "MvsecSequenceRecording", "detect_layout"]
+
+_READ_ROWS = 1 << 20
+Cols = tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]
+
+
+def _h5py() -> Any:
+    import h5py
+    import hdf5plugin  # noqa: F401 - registers the Blosc/Zstd/LZ4 filters DSEC files use
+
+    return h5py
+
+
+def _read(ds: Any, sl: Any, path: Path) -> NDArray[Any]:
+    try:
+        return np.asarray(ds[sl])
+    except OSError as err:
+        text = str(err)
+        if "filter" in text.lower() or "plugin" in text.lower():
+            msg = (
+                f"{path}: dataset {ds.name} uses an HDF5 compression filter that is not "
+                "available to this HDF5 installation (reinstall nrtool to restore hdf5plugin)"
+            )
+        else:
+            msg = f"{path}: cannot read {ds.name}[{sl}]: {text.splitlines()[0] if text else err}"
+        raise ReaderError(msg) from None
+
+
+@dataclass
+class _EventSource:
+    """One event stream of a foreign layout: row count, a row-slice decoder, a time probe."""
+
+    name: str
+    n: int
+    read: Callable[[int, int], Cols]
+    time_at: Callable[[int], int]
+    sensor: SensorGeometry | None
+    index: Callable[[int], tuple[int, int]] | None = None  # bound for the bisection
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class _FrameSource:
+    name: str
+    t: NDArray[np.int64]
+    load: Callable[[int, int], NDArray[np.uint8]]
+    shape: tuple[int, ...]
+
+
+def _slicer(ds: Any) -> Callable[[int, int], NDArray[np.uint8]]:
+    def load(a: int, b: int) -> NDArray[np.uint8]:
+        return np.asarray(ds[a:b])
+
+    return load
+
+
+def detect_layout(h5: Any) -> str | None:
+    """Return the layout name of an open h5py file, or None when no event layout matches."""
+    if "events" in h5 and isinstance(h5["events"], _h5py().Group):
+        g = h5["events"]
+        if all(k in g for k in ("x", "y", "t", "p")):
+            return "dsec"
+        if all(k in g for k in ("xs", "ys", "ts", "ps")):
+            return "event_utils"
+        return None
+    if "davis" in h5 and any(f"davis/{side}/events" in h5 for side in ("left", "right")):
+        return "mvsec"
+    if "events" in h5:
+        ds = h5["events"]
+        if ds.ndim == 2 and ds.shape[1] >= 4:
+            if "image1" in h5 or ("start" in h5 and "stop" in h5):
+                return "mvsec-excerpt"
+            if ds.dtype.kind in "ui" and (
+                "frame" in h5 or "frame_ts" in h5 or ds.dtype.kind == "u"
+            ):
+                return "v2e"
+            return "table-xytp"
+    return None
+
+
+def _attr_sensor(*objs: Any) -> SensorGeometry | None:
+    for o in objs:
+        a = o.attrs
+        if "width" in a and "height" in a:
+            return SensorGeometry(int(a["width"]), int(a["height"]))
+        if "sensor_resolution" in a:
+            r = [int(v) for v in np.asarray(a["sensor_resolution"]).ravel()[:2]]
+            return SensorGeometry(r[1], r[0])  # event_utils stores (height, width)
+    return None
+
+
+def _bisect(src: _EventSource, value: int) -> int:
+    """First row with t >= value (rows are time-ordered), by binary search on single rows."""
+    lo, hi = 0, src.n
+    if src.index is not None:
+        a, b = src.index(value)
+        # Trust the index only where it brackets the value (layouts differ in its origin).
+        if (a == 0 or src.time_at(a - 1) < value) and (b >= src.n or src.time_at(b) >= value):
+            lo, hi = a, max(a, b)
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if src.time_at(mid) < value:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+class ForeignHdf5Recording(Recording):
+    """An HDF5 event file in one of the foreign layouts of this module."""
+
+    format = "hdf5"
+
+    def __init__(self, path: str | Path, layout: str | None = None) -> None:
+        super().__init__(path)
+        h5py = _h5py()
+        try:
+            self._h5 = h5py.File(self.path, "r")
+        except OSError as err:
+            msg = f"{self.path}: not a readable HDF5 file ({err})"
+            raise ReaderError(msg) from None
+        try:
+            self.layout = layout or detect_layout(self._h5)
+            if self.layout is None:
+                names = ", ".join(sorted(self._h5.keys())[:12]) or "none"
+                msg = (
+                    f"{self.path}: HDF5 file with no known event layout (top-level names: "
+                    f"{names}; expected nrtool, DSEC, v2e, event_utils or MVSEC datasets)"
+                )
+                raise ReaderError(msg)  # noqa: TRY301 - the handler only closes the file
+            self.format = f"hdf5-{self.layout}"
+            self._events, self._frames = getattr(self, f"_open_{self.layout.replace('-', '_')}")()
+        except BaseException:
+            self._h5.close()
+            raise
+        self._streams: list[StreamInfo] | None = None
+
+    # ------------------------------------------------------------------ layouts
+    def _open_dsec(self) -> tuple[list[_EventSource], list[_FrameSource]]:
+        h5, g, path = self._h5, self._h5["events"], self.path
+        off_ds = g["t_offset"] if "t_offset" in g else h5.get("t_offset")
+        t_off = int(np.asarray(off_ds[()])) if off_ds is not None else 0
+        n = int(g["t"].shape[0])
+        cols = [g[k] for k in ("x", "y", "t", "p")]
+
+        def read(a: int, b: int) -> Cols:
+            x, y, t, p = (_read(c, slice(a, b), path) for c in cols)
+            return (
+                x.astype(np.int64),
+                y.astype(np.int64),
+                t.astype(np.int64) + t_off,
+                (p > 0).astype(np.int64),
+            )
+
+        ms = g["ms_to_idx"] if "ms_to_idx" in g else h5.get("ms_to_idx")
+        index = None
+        if ms is not None and len(ms):
+            n_ms = len(ms)
+
+            def index(value: int) -> tuple[int, int]:
+                k = (value - t_off) // 1000
+                if k < 0:
+                    return 0, 0
+                if k >= n_ms:
+                    return int(ms[n_ms - 1]), n
+                return int(ms[k]), int(ms[k + 1]) if k + 1 < n_ms else n
+
+        sensor = _attr_sensor(h5, g)
+        src = _EventSource(
+            "events", n, read, lambda i: int(cols[2][i]) + t_off, sensor, index, {"t_offset": t_off}
+        )
+        if sensor is None and n:
+            src.sensor = self._extent(src, default=SensorGeometry(640, 480))
+        return [src], []
+
+    def _open_event_utils(self) -> tuple[list[_EventSource], list[_FrameSource]]:
+        h5, g, path = self._h5, self._h5["events"], self.path
+        cols = [g[k] for k in ("xs", "ys", "ts", "ps")]
+        n = int(cols[2].shape[0])
+
+        def read(a: int, b: int) -> Cols:
+            x, y, t, p = (_read(c, slice(a, b), path) for c in cols)
+            return (x.astype(np.int64), y.astype(np.int64), s_to_us(t), (p > 0).astype(np.int64))
+
+        src = _EventSource(
+            "events", n, read, lambda i: int(s_to_us(cols[2][i])), _attr_sensor(h5, g)
+        )
+        frames: list[_FrameSource] = []
+        if "images" in h5:
+            ig = h5["images"]
+            names = sorted(ig.keys())
+            ts = s_to_us([float(ig[k].attrs.get("timestamp", np.nan)) for k in names])
+            order = np.argsort(ts, kind="stable")
+            names = [names[i] for i in order]
+            if names:
+                frames.append(
+                    _FrameSource(
+                        "frames",
+                        ts[order],
+                        lambda a, b: np.stack([np.asarray(ig[k][()]) for k in names[a:b]]),
+                        tuple(ig[names[0]].shape),
+                    )
+                )
+        if src.sensor is None:
+            src.sensor = (
+                SensorGeometry(frames[0].shape[1], frames[0].shape[0])
+                if frames
+                else self._extent(src)
+            )
+        return [src], frames
+
+    def _table(
+        self, ds: Any, order: tuple[int, int, int, int], seconds: bool
+    ) -> tuple[Callable[[int, int], Cols], Callable[[int], int]]:
+        ix, iy, it, ip = order
+        path = self.path
+
+        def read(a: int, b: int) -> Cols:
+            rows = _read(ds, slice(a, b), path)
+            t = s_to_us(rows[:, it]) if seconds else rows[:, it].astype(np.int64)
+            return (
+                rows[:, ix].astype(np.int64),
+                rows[:, iy].astype(np.int64),
+                t,
+                (rows[:, ip] > 0).astype(np.int64),
+            )
+
+        def time_at(i: int) -> int:
+            v = ds[i, it]
+            return int(s_to_us(v)) if seconds else int(v)
+
+        return read, time_at
+
+    def _open_v2e(self) -> tuple[list[_EventSource], list[_FrameSource]]:
+        h5 = self._h5
+        ds = h5["events"]
+        read, time_at = self._table(ds, (1, 2, 0, 3), seconds=False)
+        frames: list[_FrameSource] = []
+        if "frame" in h5 and "frame_ts" in h5:
+            fd = h5["frame"]
+            ft = np.asarray(h5["frame_ts"][()]).astype(np.int64)
+            frames.append(
+                _FrameSource("frames", ft, lambda a, b: np.asarray(fd[a:b]), tuple(fd.shape[1:]))
+            )
+        src = _EventSource("events", int(ds.shape[0]), read, time_at, _attr_sensor(h5))
+        if src.sensor is None:
+            src.sensor = (
+                SensorGeometry(frames[0].shape[1], frames[0].shape[0])
+                if frames
+                else self._extent(src)
+            )
+        return [src], frames
+
+    def _open_mvsec_excerpt(self) -> tuple[list[_EventSource], list[_FrameSource]]:
+        h5 = self._h5
+        ds = h5["events"]
+        read, time_at = self._table(ds, (0, 1, 2, 3), seconds=True)
+        frames: list[_FrameSource] = []
+        imgs = [k for k in ("image1", "image2") if k in h5]
+        times = {"image1": "start", "image2": "stop"}
+        if imgs and all(times[k] in h5 for k in imgs):
+            ft = s_to_us([float(h5[times[k]][()]) for k in imgs])
+            frames.append(
+                _FrameSource(
+                    "frames",
+                    ft,
+                    lambda a, b: np.stack([np.asarray(h5[k][()]) for k in imgs[a:b]]),
+                    tuple(h5[imgs[0]].shape),
+                )
+            )
+        sensor = (
+            SensorGeometry(frames[0].shape[1], frames[0].shape[0])
+            if frames
+            else SensorGeometry(346, 260)
+        )
+        extra = {k: float(h5[k][()]) for k in ("start", "stop") if k in h5}
+        return [
+            _EventSource("events", int(ds.shape[0]), read, time_at, sensor, extra=extra)
+        ], frames
+
+    def _open_mvsec(self) -> tuple[list[_EventSource], list[_FrameSource]]:
+        h5 = self._h5
+        evs: list[_EventSource] = []
+        frames: list[_FrameSource] = []
+        for side in ("left", "right"):
+            if f"davis/{side}/events" not in h5:
+                continue
+            g = h5[f"davis/{side}"]
+            ds = g["events"]
+            read, time_at = self._table(ds, (0, 1, 2, 3), seconds=True)
+            name = "events" if not evs else f"events_{side}"
+            sensor = SensorGeometry(346, 260)
+            if "image_raw" in g and "image_raw_ts" in g:
+                fd = g["image_raw"]
+                ft = s_to_us(np.asarray(g["image_raw_ts"][()]))
+                frames.append(
+                    _FrameSource(
+                        "frames" if not frames else f"frames_{side}",
+                        ft,
+                        _slicer(fd),
+                        tuple(fd.shape[1:]),
+                    )
+                )
+                sensor = SensorGeometry(int(fd.shape[2]), int(fd.shape[1]))
+            evs.append(
+                _EventSource(name, int(ds.shape[0]), read, time_at, sensor, extra={"camera": side})
+            )
+        return evs, frames
+
+    def _open_table_xytp(self) -> tuple[list[_EventSource], list[_FrameSource]]:
+        h5 = self._h5
+        ds = h5["events"]
+        head = np.asarray(ds[: min(int(ds.shape[0]), 10_000)], np.float64)
+        order: tuple[int, int, int, int] = (0, 1, 2, 3)
+        it = 2
+        if len(head) > 1 and not bool(np.all(np.diff(head[:, 2]) >= 0)):
+            if bool(np.all(np.diff(head[:, 0]) >= 0)):
+                order, it = (1, 2, 0, 3), 0
+            else:
+                msg = f"{self.path}: events table has no non-decreasing time column (0 or 2)"
+                raise ReaderError(msg)
+        seconds = bool(len(head)) and bool(np.any(head[:, it] != np.floor(head[:, it])))
+        read, time_at = self._table(ds, order, seconds)
+        src = _EventSource(
+            "events",
+            int(ds.shape[0]),
+            read,
+            time_at,
+            _attr_sensor(h5),
+            extra={"columns": "txyp" if it == 0 else "xytp", "time_unit": "s" if seconds else "us"},
+        )
+        if src.sensor is None:
+            src.sensor = self._extent(src)
+        return [src], []
+
+    def _extent(self, src: _EventSource, default: SensorGeometry | None = None) -> SensorGeometry:
+        """Sensor size from the data (a streaming pass) when the file does not state it."""
+        mx = my = 0
+        for a in range(0, src.n, _READ_ROWS):
+            x, y, _, _ = src.read(a, min(src.n, a + _READ_ROWS))
+            if len(x):
+                mx, my = max(mx, int(x.max())), max(my, int(y.max()))
+        if default is not None and mx < default.width and my < default.height:
+            return default
+        size = SensorGeometry(mx + 1, my + 1)
+        warn_reader(f"{self.path}: no sensor size in the file; using {size} from the data")
+        return size
+
+    # ------------------------------------------------------------------ Recording
+    @property
+    def streams(self) -> list[StreamInfo]:
+        """Event streams (count and time range from the datasets) and frame streams."""
+        if self._streams is None:
+            out = []
+            for s in self._events:
+                out.append(  # noqa: PERF401 - two loops read clearer than one comprehension
+                    StreamInfo(
+                        s.name,
+                        "events",
+                        count=s.n,
+                        sensor=s.sensor,
+                        t_start_us=s.time_at(0) if s.n else None,
+                        t_end_us=s.time_at(s.n - 1) if s.n else None,
+                        msg_type=self.layout,
+                        extra=dict(s.extra),
+                    )
+                )
+            for f in self._frames:
+                out.append(  # noqa: PERF401
+                    StreamInfo(
+                        f.name,
+                        "frames",
+                        count=len(f.t),
+                        sensor=SensorGeometry(int(f.shape[1]), int(f.shape[0])),
+                        t_start_us=int(f.t[0]) if len(f.t) else None,
+                        t_end_us=int(f.t[-1]) if len(f.t) else None,
+                        msg_type=f"{self.layout} uint8",
+                    )
+                )
+            self._streams = out
+        return self._streams
+
+    @property
+    def metadata(self) -> dict[str, Any]:
+        """Layout name and root attributes."""
+        attrs = {
+            k: (v.item() if isinstance(v, np.generic) else v) for k, v in self._h5.attrs.items()
+        }
+        return {"layout": self.layout, "attrs": attrs}
+
+    def _iter_events(
+        self, info: StreamInfo, start_us: int | None, stop_us: int | None, chunk_size: int
+    ) -> Iterator[EventArray]:
+        src = next(s for s in self._events if s.name == info.name)
+        if src.sensor is None:  # pragma: no cover - every layout sets it
+            src.sensor = self._extent(src)
+        i0 = 0 if start_us is None else _bisect(src, int(start_us))
+        i1 = src.n if stop_us is None else max(i0, _bisect(src, int(stop_us)))
+        ch = EventChunker(src.sensor, chunk_size, start_us, stop_us, f"{self.path}:{src.name}")
+        step = max(1, min(chunk_size, _READ_ROWS))
+        for a in range(i0, i1, step):
+            x, y, t, p = src.read(a, min(i1, a + step))
+            yield from ch.push(x, y, t, p)
+        yield from ch.finish()
+
+    def _iter_frames(
+        self, info: StreamInfo, start_us: int | None, stop_us: int | None, chunk_size: int
+    ) -> Iterator[FrameStream]:
+        f = next(s for s in self._frames if s.name == info.name)
+        sl = window_slice(f.t, start_us, stop_us)
+        for a in range(sl.start, sl.stop, chunk_size):
+            b = min(a + chunk_size, sl.stop)
+            yield _to_frames(f.load(a, b), f.t[a:b], self.path)
+
+    def close(self) -> None:
+        """Close the HDF5 file."""
+        if self._h5.id.valid:
+            self._h5.close()
+
+
+def _to_frames(data: NDArray[Any], t: NDArray[np.int64], path: Path) -> FrameStream:
+    arr = np.asarray(data)
+    if arr.dtype == np.uint16:
+        arr = arr >> 8
+    elif arr.dtype.kind == "f":
+        arr = np.clip(np.rint(arr * (255.0 if float(arr.max(initial=0)) <= 1.0 else 1.0)), 0, 255)
+    arr = arr.astype(np.uint8, copy=False)
+    color: ColorOrder = "gray"
+    if arr.ndim == 4:
+        arr = arr[..., :3]
+        color = "bgr"
+    elif arr.ndim != 3:
+        msg = f"{path}: frames of shape {arr.shape[1:]} are neither (H, W) nor (H, W, 3)"
+        raise ReaderError(msg)
+    return FrameStream(np.ascontiguousarray(arr), t, color)
+
+
+class MvsecSequenceRecording(Recording):
+    """A folder of consecutive MVSEC window excerpts read as one recording.
+
+    Events are concatenated in file-name order; frames are ``image1`` of every file plus
+    ``image2`` of the last (``image2`` of file k is ``image1`` of file k+1, so each frame is
+    read once). Requires every file to be in the ``mvsec-excerpt`` layout.
+    """
+
+    format = "hdf5-mvsec-sequence"
+
+    def __init__(self, path: str | Path) -> None:
+        super().__init__(path)
+        self.files = sorted(
+            q for q in self.path.iterdir() if q.suffix.lower() in (".h5", ".hdf5", ".hdf")
+        )
+        if not self.files:
+            msg = f"{self.path}: no HDF5 files in the folder"
+            raise ReaderError(msg)
+        self._parts: list[ForeignHdf5Recording] = []
+        try:
+            for q in self.files:
+                r = ForeignHdf5Recording(q)
+                self._parts.append(r)
+                if r.layout != "mvsec-excerpt":
+                    msg = f"{q}: layout {r.layout} is not an MVSEC window excerpt; open it alone"
+                    raise ReaderError(msg)  # noqa: TRY301 - the handler only closes files
+        except BaseException:
+            self.close()
+            raise
+        self._streams: list[StreamInfo] | None = None
+
+    def _frame_refs(self) -> list[tuple[int, int, int]]:
+        """(part index, frame index within the part, t µs) of the unique frames."""
+        refs = []
+        for k, r in enumerate(self._parts):
+            f = r._frames[0] if r._frames else None
+            if f is None:
+                continue
+            refs.append((k, 0, int(f.t[0])))
+            if k == len(self._parts) - 1 and len(f.t) > 1:
+                refs.append((k, 1, int(f.t[1])))
+        return refs
+
+    @property
+    def streams(self) -> list[StreamInfo]:
+        """One ``events`` and one ``frames`` stream over all files."""
+        if self._streams is None:
+            ss = [r.streams[0] for r in self._parts]
+            n = sum(s.count or 0 for s in ss)
+            nz = [s for s in ss if s.count]
+            out = [
+                StreamInfo(
+                    "events",
+                    "events",
+                    count=n,
+                    sensor=ss[0].sensor,
+                    t_start_us=nz[0].t_start_us if nz else None,
+                    t_end_us=nz[-1].t_end_us if nz else None,
+                    msg_type="mvsec-excerpt sequence",
+                    extra={"files": len(self.files)},
+                )
+            ]
+            refs = self._frame_refs()
+            if refs:
+                out.append(
+                    StreamInfo(
+                        "frames",
+                        "frames",
+                        count=len(refs),
+                        sensor=ss[0].sensor,
+                        t_start_us=refs[0][2],
+                        t_end_us=refs[-1][2],
+                        msg_type="mvsec-excerpt uint8",
+                    )
+                )
+            self._streams = out
+        return self._streams
+
+    def _iter_events(
+        self, info: StreamInfo, start_us: int | None, stop_us: int | None, chunk_size: int
+    ) -> Iterator[EventArray]:
+        sensor = info.sensor or SensorGeometry(346, 260)
+        ch = EventChunker(sensor, chunk_size, start_us, stop_us, str(self.path))
+        for r in self._parts:
+            for ev in r._iter_events(r.streams[0], start_us, stop_us, chunk_size):
+                yield from ch.push(ev.x, ev.y, ev.t, ev.p)
+        yield from ch.finish()
+
+    def _iter_frames(
+        self, info: StreamInfo, start_us: int | None, stop_us: int | None, chunk_size: int
+    ) -> Iterator[FrameStream]:
+        refs = [
+            r
+            for r in self._frame_refs()
+            if (start_us is None or r[2] >= start_us) and (stop_us is None or r[2] < stop_us)
+        ]
+        for a in range(0, len(refs), chunk_size):
+            block = refs[a : a + chunk_size]
+            imgs = [self._parts[k]._frames[0].load(i, i + 1)[0] for k, i, _ in block]
+            yield _to_frames(
+                np.stack(imgs), np.asarray([t for _, _, t in block], np.int64), self.path
+            )
+
+    def close(self) -> None:
+        """Close every file."""
+        for r in self._parts:
+            r.close()

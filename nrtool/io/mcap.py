@@ -1,0 +1,468 @@
+"""Plain MCAP files (and rosbag2's MCAP storage) through the ``mcap`` library; MCAP writer.
+
+``formats.md`` §8. Reading: the summary section (schemas, channels, statistics, chunk indexes)
+gives topics and counts without a scan, and time windows seek through the chunk indexes; a
+file without summary or index (an interrupted recording) is read linearly, and a damaged or cut
+file is read up to the damage with a warning naming the offset. Messages of ``ros1`` and
+``cdr`` encodings go to the decoders of :mod:`nrtool.io.messages`; schemas are registered from
+the file (``ros1msg``, ``ros2msg`` and — after light clean-up — ``ros2idl``), built-in
+definitions fill in what a file lacks.
+
+Writing: :class:`McapEventWriter` writes ROS2 ``dvs_msgs/msg/EventArray`` (and
+``sensor_msgs/msg/Image`` for frames) serialised by the vectorised CDR encoder below, with
+``ros2msg`` schemas, zstd chunks and a summary — readable by rosbags, mcap-ros2-support and
+Foxglove Studio.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+from collections.abc import Iterator
+from pathlib import Path
+from types import TracebackType
+from typing import IO, Any, Self
+
+import numpy as np
+from numpy.typing import NDArray
+
+from nrtool.core.events import EventArray
+from nrtool.core.frames import FrameStream
+from nrtool.core.geometry import SensorGeometry
+from nrtool.errors import ReaderError, WriterError
+from nrtool.io._chunks import warn_reader
+from nrtool.io.messages import (
+    MessageRecording,
+    Serialization,
+    TopicInfo,
+    _layout_matches,
+    add_builtin_types,
+    new_typestore,
+    normalize_msgtype,
+    register_schema,
+)
+
+__all__ = [
+    "DVS_EVENT_ARRAY_MSG",
+    "McapEventWriter",
+    "McapRecording",
+    "serialize_event_array_cdr",
+    "serialize_image_cdr",
+]
+
+
+def _first_line(err: BaseException) -> str:
+    text = str(err).strip()
+    return text.splitlines()[0] if text else type(err).__name__
+
+
+class McapRecording(MessageRecording):
+    """A plain MCAP file, or the ``.mcap`` files of a rosbag2 MCAP-storage bag directory.
+
+    Args:
+        path: the file (or the bag directory when ``files`` is given).
+        files: the MCAP files to read in order (bag splits).
+    """
+
+    format = "mcap"
+
+    def __init__(self, path: str | Path, files: list[Path] | None = None) -> None:
+        super().__init__(path)
+        self.files = [Path(f) for f in files] if files else [self.path]
+        if files:
+            self.format = "rosbag2-mcap"
+        for f in self.files:
+            with f.open("rb") as fh:
+                if fh.read(8) != b"\x89MCAP0\r\n":
+                    msg = f"{f}: not an MCAP file (expected the MCAP magic at offset 0)"
+                    raise ReaderError(msg)
+        self._summaries: list[Any] = [self._summary(f) for f in self.files]
+        self._topic_list: list[TopicInfo] | None = None
+        self._ts: Any = None
+        self._channels: dict[str, list[tuple[int, int]]] = {}  # topic → (file index, channel id)
+        self._profile = ""
+
+    def _summary(self, f: Path) -> Any:
+        from mcap.reader import make_reader
+
+        try:
+            with f.open("rb") as fh:
+                return make_reader(fh).get_summary()
+        except Exception:
+            return None
+
+    # ------------------------------------------------------------------ scanning
+    def _scan(self, k: int) -> Iterator[Any]:
+        """Yield the records of file ``k`` linearly (chunks decompressed), stopping at damage."""
+        from mcap.stream_reader import StreamReader
+
+        f = self.files[k]
+        with f.open("rb") as fh:
+            try:
+                yield from StreamReader(
+                    fh, skip_magic=False, emit_chunks=False, validate_crcs=True
+                ).records
+            except Exception as err:  # mcap, zstd and lz4 raise their own types for damage
+                warn_reader(
+                    f"{f}: damaged or truncated near offset {fh.tell()} ({_first_line(err)}); "
+                    "read up to there"
+                )
+
+    def _meta(
+        self,
+    ) -> tuple[dict[tuple[int, int], Any], dict[tuple[int, int], Any], dict[tuple[int, int], int]]:
+        """Schemas, channels and per-channel message counts of all files."""
+        schemas: dict[tuple[int, int], Any] = {}
+        channels: dict[tuple[int, int], Any] = {}
+        counts: dict[tuple[int, int], int] = {}
+        from mcap.records import Channel, Header, Message, Schema
+
+        for k, s in enumerate(self._summaries):
+            stats = getattr(s, "statistics", None) if s is not None else None
+            if s is not None and stats is not None and s.channels:
+                schemas.update({(k, i): v for i, v in s.schemas.items()})
+                channels.update({(k, i): v for i, v in s.channels.items()})
+                for cid in s.channels:
+                    counts[(k, cid)] = int(stats.channel_message_counts.get(cid, 0))
+                continue
+            for rec in self._scan(k):
+                if isinstance(rec, Schema):
+                    schemas[(k, rec.id)] = rec
+                elif isinstance(rec, Channel):
+                    channels[(k, rec.id)] = rec
+                    counts.setdefault((k, rec.id), 0)
+                elif isinstance(rec, Message):
+                    counts[(k, rec.channel_id)] = counts.get((k, rec.channel_id), 0) + 1
+                elif isinstance(rec, Header):
+                    self._profile = rec.profile
+        return schemas, channels, counts
+
+    def _topics(self) -> list[TopicInfo]:
+        if self._topic_list is not None:
+            return self._topic_list
+        schemas, channels, counts = self._meta()
+        ts = new_typestore(builtins=False)
+        registered: dict[str, bool] = {}
+        for sch in schemas.values():
+            name = normalize_msgtype(sch.name)
+            if name not in registered and sch.data:
+                registered[name] = register_schema(
+                    ts, sch.name, sch.encoding, sch.data.decode("utf-8", "replace")
+                )
+        add_builtin_types(ts)
+        self._ts = ts
+        by: dict[str, TopicInfo] = {}
+        for key, ch in sorted(channels.items()):
+            sch = schemas.get((key[0], ch.schema_id))
+            typ = normalize_msgtype(sch.name) if sch is not None else "unknown"
+            enc = ch.message_encoding
+            ser: Serialization = "ros1" if enc == "ros1" else "cdr"
+            self._channels.setdefault(ch.topic, []).append(key)
+            if ch.topic in by:
+                info = by[ch.topic]
+                info.count = (info.count or 0) + counts.get(key, 0)
+                continue
+            note = ""
+            if sch is not None and sch.data and not registered.get(typ, False):
+                note = f"stored {sch.encoding} schema could not be parsed; built-in definition used"
+            by[ch.topic] = TopicInfo(
+                ch.topic,
+                typ if enc in ("ros1", "cdr") else f"{typ} ({enc})",
+                counts.get(key, 0),
+                ser,
+                _layout_matches(ts, typ),
+                note,
+                extra={
+                    "message_encoding": enc,
+                    "schema_encoding": sch.encoding if sch is not None else None,
+                },
+            )
+        self._topic_list = list(by.values())
+        return self._topic_list
+
+    def _typestore(self) -> Any:
+        self._topics()
+        return self._ts
+
+    def _raw_messages(
+        self, topic: str, start_ns: int | None = None, stop_ns: int | None = None
+    ) -> Iterator[tuple[bytes | memoryview, int]]:
+        from mcap.reader import make_reader
+        from mcap.records import Message
+
+        self._topics()
+        keys = self._channels.get(topic, [])
+        for k, f in enumerate(self.files):
+            ids = {cid for kk, cid in keys if kk == k}
+            if not ids:
+                continue
+            s = self._summaries[k]
+            if s is not None and s.chunk_indexes:
+                with f.open("rb") as fh:
+                    try:
+                        reader = make_reader(fh, validate_crcs=True)
+                        for _sch, ch, m in reader.iter_messages(
+                            topics=[topic],
+                            starting_at=start_ns,
+                            ending_before=stop_ns,
+                            log_time_order=True,
+                        ):
+                            if ch.id in ids:
+                                yield m.data, int(m.log_time)
+                    except Exception as err:  # mcap/zstd/lz4 errors: damaged chunk
+                        warn_reader(
+                            f"{f}: damaged chunk near offset {fh.tell()} ({_first_line(err)}); "
+                            "read up to there"
+                        )
+                continue
+            for rec in self._scan(k):
+                if isinstance(rec, Message) and rec.channel_id in ids:
+                    t = int(rec.log_time)
+                    if (start_ns is None or t >= start_ns) and (stop_ns is None or t < stop_ns):
+                        yield rec.data, t
+
+    @property
+    def metadata(self) -> dict[str, Any]:
+        """Profile, library and statistics from the summary (when present)."""
+        out: dict[str, Any] = {"files": [str(f) for f in self.files]}
+        s = self._summaries[0]
+        if s is not None and s.statistics is not None:
+            st = s.statistics
+            out.update(
+                message_count=int(st.message_count),
+                start_ns=int(st.message_start_time),
+                end_ns=int(st.message_end_time),
+                chunk_count=int(st.chunk_count),
+            )
+        out["has_summary"] = [x is not None for x in self._summaries]
+        return out
+
+
+# ================================================================== writer
+DVS_EVENT_MSG = "uint16 x\nuint16 y\nbuiltin_interfaces/Time ts\nbool polarity\n"
+DVS_EVENT_ARRAY_MSG = (
+    "std_msgs/Header header\nuint32 height\nuint32 width\ndvs_msgs/Event[] events\n"
+    "================================================================================\n"
+    "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n"
+    "================================================================================\n"
+    "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"
+    "================================================================================\n"
+    f"MSG: dvs_msgs/Event\n{DVS_EVENT_MSG}"
+)
+IMAGE_MSG = (
+    "std_msgs/Header header\nuint32 height\nuint32 width\nstring encoding\nuint8 is_bigendian\n"
+    "uint32 step\nuint8[] data\n"
+    "================================================================================\n"
+    "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n"
+    "================================================================================\n"
+    "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"
+)
+
+
+def _cdr_header(stamp_ns: int, frame_id: str) -> bytes:
+    fid = frame_id.encode() + b"\x00"
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    b = b"\x00\x01\x00\x00" + struct.pack("<iII", sec, nsec, len(fid)) + fid
+    return b + b"\x00" * (-(len(b) - 4) % 4)
+
+
+def serialize_event_array_cdr(ev: EventArray, frame_id: str = "camera") -> bytes:
+    """CDR bytes of a ROS2 ``dvs_msgs/msg/EventArray`` (vectorised; stamp = first event).
+
+    Element 0 takes 14 bytes and every later element 16 (``formats.md`` §6).
+    """
+    n = len(ev)
+    stamp = int(ev.t[0]) * 1000 if n else 0
+    head = _cdr_header(stamp, frame_id) + struct.pack("<III", ev.sensor.height, ev.sensor.width, n)
+    if not n:
+        return head
+    sec = ev.t // 1_000_000
+    nsec = (ev.t % 1_000_000) * 1000
+    first = struct.pack(
+        "<HHiIB", int(ev.x[0]), int(ev.y[0]), int(sec[0]), int(nsec[0]), int(ev.p[0])
+    )
+    body = np.zeros(
+        max(0, n - 1),
+        np.dtype(
+            {
+                "names": ["x", "y", "sec", "nsec", "p"],
+                "formats": ["<u2", "<u2", "<i4", "<u4", "u1"],
+                "offsets": [0, 2, 6, 10, 14],
+                "itemsize": 16,
+            }
+        ),
+    )
+    body["x"], body["y"], body["sec"], body["nsec"], body["p"] = (
+        ev.x[1:],
+        ev.y[1:],
+        sec[1:],
+        nsec[1:],
+        ev.p[1:],
+    )
+    # 13 bytes of element 0, one pad byte, then the 16-byte elements (the last one's pad is cut)
+    return head + first + b"\x00" + body.tobytes()[:-1] if n > 1 else head + first
+
+
+def serialize_image_cdr(
+    img: NDArray[np.uint8], encoding: str, stamp_ns: int, frame_id: str = "camera"
+) -> bytes:
+    """CDR bytes of a ROS2 ``sensor_msgs/msg/Image`` (rows unpadded)."""
+    h, w = img.shape[:2]
+    ch = 1 if img.ndim == 2 else img.shape[2]
+    enc = encoding.encode() + b"\x00"
+    b = _cdr_header(stamp_ns, frame_id) + struct.pack("<III", h, w, len(enc)) + enc
+    b += b"\x00"  # is_bigendian
+    b += b"\x00" * (-(len(b) - 4) % 4)
+    data = np.ascontiguousarray(img).tobytes()
+    return b + struct.pack("<II", w * ch, len(data)) + data
+
+
+class McapEventWriter:
+    """Write events (and frames) to MCAP with ROS2 ``dvs_msgs/EventArray``/``sensor_msgs/Image``.
+
+    Each event chunk is split into messages of at most ``events_per_message`` events; log time
+    = stamp = the message's first event time. zstd chunks, with a summary and message indexes.
+    Written to a temporary name and renamed on :meth:`close`.
+
+    Args:
+        path: output ``.mcap`` file.
+        sensor: event resolution (message ``width``/``height``).
+        events_topic: topic of the events.
+        frames_topic: topic of the frames.
+        frame_id: header frame id.
+        events_per_message: message size.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        sensor: SensorGeometry,
+        *,
+        events_topic: str = "/dvs/events",
+        frames_topic: str = "/dvs/image_raw",
+        frame_id: str = "camera",
+        events_per_message: int = 20_000,
+    ) -> None:
+        self.path = Path(path)
+        if self.path.is_dir():
+            msg = f"{self.path}: is a directory, expected an output file name"
+            raise WriterError(msg)
+        self.sensor = sensor
+        self.events_topic = events_topic
+        self.frames_topic = frames_topic
+        self.frame_id = frame_id
+        self.per_msg = max(1, int(events_per_message))
+        self._tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.partial")
+        self._fh: IO[bytes] | None = None
+        self._w: Any = None
+        self._ev_ch = self._img_ch = -1
+        self._seq = 0
+        self._last_t: int | None = None
+        self.n_events = 0
+        self.n_frames = 0
+
+    def __enter__(self) -> Self:
+        self.open()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+    def open(self) -> None:
+        """Create the temporary file and write header, schemas and channels."""
+        from mcap.writer import CompressionType, Writer
+
+        from nrtool import __version__
+
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._fh = self._tmp.open("wb")
+        except OSError as err:
+            msg = f"{self.path}: cannot create output: {err}"
+            raise WriterError(msg) from err
+        self._w = Writer(self._fh, compression=CompressionType.ZSTD)
+        self._w.start(profile="ros2", library=f"nrtool {__version__}")
+        sid = self._w.register_schema(
+            "dvs_msgs/msg/EventArray", "ros2msg", DVS_EVENT_ARRAY_MSG.encode()
+        )
+        self._ev_ch = self._w.register_channel(self.events_topic, "cdr", sid)
+        iid = self._w.register_schema("sensor_msgs/msg/Image", "ros2msg", IMAGE_MSG.encode())
+        self._img_ch = self._w.register_channel(self.frames_topic, "cdr", iid)
+
+    def _writer(self) -> Any:
+        if self._w is None:
+            msg = "McapEventWriter is not open (use it as a context manager)"
+            raise RuntimeError(msg)
+        return self._w
+
+    def write_events(self, ev: EventArray) -> None:
+        """Append a time-ordered chunk of events."""
+        w = self._writer()
+        if ev.sensor != self.sensor:
+            msg = f"{self.path}: chunk sensor {ev.sensor} differs from the file's {self.sensor}"
+            raise WriterError(msg)
+        if not len(ev):
+            return
+        if self._last_t is not None and int(ev.t[0]) < self._last_t:
+            msg = f"{self.path}: event chunks out of order (t {int(ev.t[0])} < {self._last_t})"
+            raise WriterError(msg)
+        for a in range(0, len(ev), self.per_msg):
+            part = ev[a : a + self.per_msg]
+            t_ns = int(part.t[0]) * 1000
+            w.add_message(
+                self._ev_ch,
+                log_time=t_ns,
+                data=serialize_event_array_cdr(part, self.frame_id),
+                publish_time=t_ns,
+                sequence=self._seq,
+            )
+            self._seq += 1
+        self._last_t = int(ev.t[-1])
+        self.n_events += len(ev)
+
+    def write_frames(self, frames: FrameStream) -> None:
+        """Append frames as ``sensor_msgs/Image`` (mono8, bgr8 or rgb8)."""
+        w = self._writer()
+        enc = {"gray": "mono8", "bgr": "bgr8", "rgb": "rgb8"}[frames.color]
+        for img, t in zip(frames.frames, frames.t, strict=True):
+            t_ns = int(t) * 1000
+            w.add_message(
+                self._img_ch,
+                log_time=t_ns,
+                publish_time=t_ns,
+                sequence=self._seq,
+                data=serialize_image_cdr(img, enc, t_ns, self.frame_id),
+            )
+            self._seq += 1
+        self.n_frames += len(frames)
+
+    def close(self) -> None:
+        """Finish the file (summary, footer) and rename it into place."""
+        w = self._writer()
+        try:
+            w.finish()
+            if self._fh is not None:
+                self._fh.close()
+            self._fh = None
+            self._w = None
+            self._tmp.replace(self.path)
+        except OSError as err:
+            self.abort()
+            msg = f"{self.path}: cannot write ({err})"
+            raise WriterError(msg) from err
+
+    def abort(self) -> None:
+        """Discard the partial file."""
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+        self._w = None
+        self._tmp.unlink(missing_ok=True)
