@@ -42,8 +42,7 @@ import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import TracebackType
-from typing import IO, Any, Literal, Self
+from typing import IO, Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -53,7 +52,7 @@ from nrtool.core.frames import ColorOrder, FrameStream
 from nrtool.core.geometry import SensorGeometry
 from nrtool.errors import ReaderError, WriterError
 from nrtool.io._chunks import EventChunker, warn_reader
-from nrtool.io.base import Recording, StreamInfo, StreamKind
+from nrtool.io.base import EventWriter, Recording, StreamInfo, StreamKind
 from nrtool.io.messages import decode_aedat4_events
 
 __all__ = [
@@ -1320,12 +1319,15 @@ class Aedat4Recording(Recording):
             fb = _FB(raw, 4)
             return fb, fb.fields(fb.root())
         except _CorruptError as err:
-            name = self._defs[pk.stream].name if pk.stream in self._defs else pk.stream
-            warn_reader(
-                f"{self.path}: damaged packet at offset {pk.offset - 8} (stream {name}): {err}; "
-                "reading of this stream stops there"
-            )
+            self._warn_damaged(pk, err)
             return None
+
+    def _warn_damaged(self, pk: _A4Packet, err: Exception) -> None:
+        name = self._defs[pk.stream].name if pk.stream in self._defs else pk.stream
+        warn_reader(
+            f"{self.path}: damaged packet at offset {pk.offset - 8} (stream {name}): {err}; "
+            "reading of this stream stops there"
+        )
 
     def _body(self, pk: _A4Packet) -> bytes:
         self._fh.seek(pk.offset)
@@ -1401,10 +1403,14 @@ class Aedat4Recording(Recording):
             if dec is None:
                 continue
             fb, f = dec
-            if typ == "FRME":
-                ts.append(_frame_time(fb, f))
+            try:
+                if typ == "FRME":
+                    ts.append(_frame_time(fb, f))
+                    continue
+                start, n = fb.vector(f, 0, {"EVTS": 16, "IMUS": 48, "TRIG": 16}[typ])
+            except _CorruptError as err:
+                self._warn_damaged(pk, err)
                 continue
-            start, n = fb.vector(f, 0, {"EVTS": 16, "IMUS": 48, "TRIG": 16}[typ])
             if n:
                 ts += [
                     fb._u("<q", start),
@@ -1447,7 +1453,11 @@ class Aedat4Recording(Recording):
             if dec is None:
                 break
             fb, f = dec
-            start, n = fb.vector(f, 0, 16)
+            try:
+                start, n = fb.vector(f, 0, 16)
+            except _CorruptError as err:
+                self._warn_damaged(pk, err)
+                break
             if not n:
                 continue
             yield from ch.push_into(n, _a4_filler(fb.buf, start, n))
@@ -1462,7 +1472,11 @@ class Aedat4Recording(Recording):
             if dec is None:
                 break
             fb, f = dec
-            start, n = fb.vector(f, 0, 16)
+            try:
+                start, n = fb.vector(f, 0, 16)
+            except _CorruptError as err:
+                self._warn_damaged(pk, err)
+                break
             if n:
                 ev = np.frombuffer(fb.buf, AEDAT4_EVENT_DTYPE, count=n, offset=start)
                 mx, my = max(mx, int(ev["x"].max())), max(my, int(ev["y"].max()))
@@ -1481,13 +1495,17 @@ class Aedat4Recording(Recording):
             if dec is None:
                 break
             fb, f = dec
-            t = _frame_time(fb, f)
+            try:
+                t = _frame_time(fb, f)
+                fmt = fb.get(f, 5, "<b", 0)
+                w, h = fb.get(f, 6, "<h", 0), fb.get(f, 7, "<h", 0)
+                start, n = fb.vector(f, 10, 1)
+            except _CorruptError as err:
+                self._warn_damaged(pk, err)
+                break
             if (start_us is not None and t < start_us) or (stop_us is not None and t >= stop_us):
                 continue
-            fmt = fb.get(f, 5, "<b", 0)
-            w, h = fb.get(f, 6, "<h", 0), fb.get(f, 7, "<h", 0)
             chans = {0: 1, 16: 3, 24: 4}.get(fmt)
-            start, n = fb.vector(f, 10, 1)
             if chans is None or w <= 0 or h <= 0 or n != w * h * chans:
                 warn_reader(
                     f"{self.path}: frame packet at offset {pk.offset - 8} has format {fmt}, "
@@ -1518,7 +1536,11 @@ class Aedat4Recording(Recording):
             if dec is None:
                 break
             fb, f = dec
-            start, n = fb.vector(f, 0, dtype.itemsize)
+            try:
+                start, n = fb.vector(f, 0, dtype.itemsize)
+            except _CorruptError as err:
+                self._warn_damaged(pk, err)
+                break
             parts.append(np.frombuffer(fb.buf, dtype, count=n, offset=start).copy())
         return np.concatenate(parts) if parts else np.empty(0, dtype)
 
@@ -1637,7 +1659,7 @@ _A4_DESCRIPTIONS = {
 }
 
 
-class Aedat4Writer:
+class Aedat4Writer(EventWriter):
     """Streaming AEDAT 4.0 writer: events (and optionally frames) of one camera.
 
     Files open in DV and dv-processing (tests read every written file back with
@@ -1668,22 +1690,15 @@ class Aedat4Writer:
         if compression not in codes:
             msg = f"AEDAT 4 compression must be one of {sorted(codes)}, got {compression!r}"
             raise WriterError(msg)
-        self.path = Path(path)
-        if self.path.is_dir():
-            msg = f"{self.path}: is a directory, expected an output file name"
-            raise WriterError(msg)
-        self.sensor = sensor
+        super().__init__(path, sensor)
         self.frame_size = frame_size
         self._comp = codes[compression]
         self._camera = camera_name
         self._packet_events = max(1, int(packet_events))
-        self._tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.partial")
         self._fh: IO[bytes] | None = None
         self._entries: list[_A4Packet] = []
-        self._last_t: int | None = None
         self._patch_at = 0
-        self.n_events = 0
-        self.n_frames = 0
+        self._exposure_us = 0
 
     def _info_xml(self) -> str:
         comp = _A4_COMPRESSION[self._comp]
@@ -1717,29 +1732,8 @@ class Aedat4Writer:
             + "    </node>\n</dv>\n"
         )
 
-    def __enter__(self) -> Self:
-        self.open()
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        if exc_type is None:
-            self.close()
-        else:
-            self.abort()
-
-    def open(self) -> None:
-        """Create the temporary file and write the header."""
-        try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._fh = self._tmp.open("wb")
-        except OSError as err:
-            msg = f"{self.path}: cannot create output: {err}"
-            raise WriterError(msg) from err
+    def _open_tmp(self, tmp: Path) -> None:
+        self._fh = tmp.open("wb")
         hdr, off = _fb_ioheader(self._comp, -1, self._info_xml())
         self._patch_at = 14 + off
         self._fh.write(AEDAT4_MAGIC_BYTES + hdr)
@@ -1771,62 +1765,49 @@ class Aedat4Writer:
         fh.write(body)
         self._entries.append(_A4Packet(sid, pos + 8, len(body), n, t0, t1))
 
-    def write_events(self, ev: EventArray) -> None:
-        """Append a time-ordered chunk of events."""
-        if ev.sensor != self.sensor:
-            msg = f"{self.path}: chunk sensor {ev.sensor} differs from the file's {self.sensor}"
-            raise WriterError(msg)
-        if not len(ev):
-            return
-        if self._last_t is not None and int(ev.t[0]) < self._last_t:
-            msg = f"{self.path}: event chunks out of order (t {int(ev.t[0])} < {self._last_t})"
-            raise WriterError(msg)
+    def _write_events(self, ev: EventArray) -> None:
         for a in range(0, len(ev), self._packet_events):
             part = ev[a : a + self._packet_events]
             arr = np.zeros(len(part), AEDAT4_EVENT_DTYPE)
             arr["t"], arr["x"], arr["y"], arr["p"] = part.t, part.x, part.y, part.p
             self._packet(0, _fb_event_packet(arr), len(part), int(part.t[0]), int(part.t[-1]))
-        self._last_t = int(ev.t[-1])
-        self.n_events += len(ev)
 
     def write_frames(self, frames: FrameStream, exposure_us: int = 0) -> None:
-        """Append frames (gray or colour; colour is stored BGR as DV expects)."""
+        """Append frames (gray or colour; colour is stored BGR as DV expects).
+
+        Args:
+            frames: frames of ``frame_size``.
+            exposure_us: exposure duration stored with each frame (µs).
+        """
+        self._exposure_us = int(exposure_us)
+        super().write_frames(frames)
+
+    def _write_frames(self, frames: FrameStream) -> None:
         if self.frame_size is None:
             msg = f"{self.path}: the writer was opened without a frame stream (pass frame_size)"
             raise WriterError(msg)
-        if not len(frames):
-            return
         if frames.geometry != self.frame_size:
             msg = f"{self.path}: frames of {frames.geometry} differ from {self.frame_size}"
             raise WriterError(msg)
         fs = frames if frames.color in ("gray", "bgr") else frames.to_bgr()
         fmt = 0 if fs.color == "gray" else 16
         for img, t in zip(fs.frames, fs.t, strict=True):
-            self._packet(1, _fb_frame(int(t), img, fmt, exposure_us), 1, int(t), int(t))
-        self.n_frames += len(fs)
+            self._packet(1, _fb_frame(int(t), img, fmt, self._exposure_us), 1, int(t), int(t))
 
-    def close(self) -> None:
-        """Write the data table, patch the header and rename into place."""
+    def _finish(self) -> None:
+        # the data table lets readers seek by time; its offset is patched into the header
         fh = self._file()
-        try:
-            pos = fh.tell()
-            fh.write(self._compress(_fb_data_table(self._entries)))
-            fh.seek(self._patch_at)
-            fh.write(struct.pack("<q", pos))
-            fh.close()
-            self._fh = None
-            self._tmp.replace(self.path)
-        except OSError as err:
-            self.abort()
-            msg = f"{self.path}: cannot write ({err})"
-            raise WriterError(msg) from err
+        pos = fh.tell()
+        fh.write(self._compress(_fb_data_table(self._entries)))
+        fh.seek(self._patch_at)
+        fh.write(struct.pack("<q", pos))
+        fh.close()
+        self._fh = None
 
-    def abort(self) -> None:
-        """Discard the partial file."""
+    def _discard(self) -> None:
         if self._fh is not None:
             self._fh.close()
             self._fh = None
-        self._tmp.unlink(missing_ok=True)
 
 
 def _xml_escape(s: str) -> str:

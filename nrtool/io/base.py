@@ -8,6 +8,7 @@ everything. Metadata is available without reading the payload where the format a
 
 from __future__ import annotations
 
+import os
 from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -20,9 +21,16 @@ import numpy as np
 from nrtool.core.events import EventArray
 from nrtool.core.frames import FrameStream
 from nrtool.core.geometry import SensorGeometry
-from nrtool.errors import ReaderError
+from nrtool.errors import ReaderError, WriterError
 
-__all__ = ["DEFAULT_CHUNK_EVENTS", "DEFAULT_CHUNK_FRAMES", "Recording", "StreamInfo", "StreamKind"]
+__all__ = [
+    "DEFAULT_CHUNK_EVENTS",
+    "DEFAULT_CHUNK_FRAMES",
+    "EventWriter",
+    "Recording",
+    "StreamInfo",
+    "StreamKind",
+]
 
 StreamKind = Literal["events", "frames", "imu", "triggers", "other"]
 
@@ -194,6 +202,139 @@ class Recording(ABC):
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({str(self.path)!r}, streams={len(self.streams)})"
+
+
+class EventWriter(ABC):
+    """Streaming writer of one event stream (and optionally frames), shared by every format.
+
+    The contract every writer keeps: output goes to a temporary name in the destination folder
+    and is renamed to ``path`` only by a successful :meth:`close`; :meth:`abort` (or an
+    exception inside the ``with`` block) removes it, so an interrupted write never leaves a
+    file that looks complete and never destroys an existing ``path``. Event chunks must be in
+    time order and of the writer's sensor. Subclasses implement the format in ``_open_tmp``,
+    ``_write_events``, ``_write_frames`` (optional), ``_finish`` and ``_discard``.
+
+    Args:
+        path: destination file.
+        sensor: pixel array size of the events.
+        overwrite: replace an existing file; otherwise an existing file is an error.
+
+    Attributes:
+        n_events: events written so far.
+        n_frames: frames written so far.
+    """
+
+    format_name = "output"
+
+    def __init__(self, path: str | Path, sensor: SensorGeometry, *, overwrite: bool = True) -> None:
+        self.path = Path(path)
+        self.sensor = sensor
+        if self.path.is_dir():
+            msg = f"{self.path}: is a directory, expected an output file name"
+            raise WriterError(msg)
+        if self.path.exists() and not overwrite:
+            msg = f"{self.path}: file exists (pass overwrite=True or choose another name)"
+            raise WriterError(msg)
+        self._tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.partial")
+        self._is_open = False
+        self._last_t: int | None = None
+        self.n_events = 0
+        self.n_frames = 0
+
+    # --- format hooks -------------------------------------------------------------------------
+    @abstractmethod
+    def _open_tmp(self, tmp: Path) -> None:
+        """Create the temporary file ``tmp`` and write any header."""
+
+    @abstractmethod
+    def _write_events(self, ev: EventArray) -> None:
+        """Append a non-empty, validated, time-ordered chunk."""
+
+    def _write_frames(self, frames: FrameStream) -> None:
+        msg = f"{self.path}: this {self.format_name} writer holds no frames"
+        raise WriterError(msg)
+
+    @abstractmethod
+    def _finish(self) -> None:
+        """Write trailers and close the temporary file (it is renamed afterwards)."""
+
+    @abstractmethod
+    def _discard(self) -> None:
+        """Close the temporary file's handles without finishing it."""
+
+    # --- lifecycle ----------------------------------------------------------------------------
+    def open(self) -> None:
+        """Create the temporary file."""
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._open_tmp(self._tmp)
+        except OSError as err:
+            msg = f"{self.path}: cannot create output: {err}"
+            raise WriterError(msg) from err
+        self._is_open = True
+
+    def _check_open(self) -> None:
+        if not self._is_open:
+            msg = f"{type(self).__name__} is not open (use it as a context manager)"
+            raise RuntimeError(msg)
+
+    def write_events(self, ev: EventArray) -> None:
+        """Append one chunk; chunks must be in time order and of this writer's sensor."""
+        self._check_open()
+        if ev.sensor != self.sensor:
+            msg = f"{self.path}: chunk sensor {ev.sensor} differs from the file's {self.sensor}"
+            raise WriterError(msg)
+        if not len(ev):
+            return
+        if self._last_t is not None and int(ev.t[0]) < self._last_t:
+            msg = f"{self.path}: event chunks out of order (t {int(ev.t[0])} < {self._last_t})"
+            raise WriterError(msg)
+        self._write_events(ev)
+        self._last_t = int(ev.t[-1])
+        self.n_events += len(ev)
+
+    def write_frames(self, frames: FrameStream) -> None:
+        """Append a block of frames."""
+        self._check_open()
+        if not len(frames):
+            return
+        self._write_frames(frames)
+        self.n_frames += len(frames)
+
+    def close(self) -> None:
+        """Finish the file and atomically rename it into place."""
+        self._check_open()
+        try:
+            self._finish()
+            self._is_open = False
+            self._tmp.replace(self.path)
+        except OSError as err:
+            self.abort()
+            msg = f"{self.path}: cannot write ({err})"
+            raise WriterError(msg) from err
+
+    def abort(self) -> None:
+        """Discard the partial file; an existing ``path`` is left untouched."""
+        try:
+            self._discard()
+        finally:
+            self._is_open = False
+            self._tmp.unlink(missing_ok=True)
+
+    def __enter__(self) -> Self:
+        self.open()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
 
 
 def window_slice(t: np.ndarray[Any, Any], start_us: int | None, stop_us: int | None) -> slice:

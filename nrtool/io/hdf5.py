@@ -31,11 +31,9 @@ from __future__ import annotations
 
 import contextlib
 import json
-import os
 from collections.abc import Iterator, Mapping
 from pathlib import Path
-from types import TracebackType
-from typing import Any, Self
+from typing import Any
 
 import h5py
 import hdf5plugin
@@ -49,6 +47,7 @@ from nrtool.errors import ReaderError, WriterError
 from nrtool.io.base import (
     DEFAULT_CHUNK_EVENTS,
     DEFAULT_CHUNK_FRAMES,
+    EventWriter,
     Recording,
     StreamInfo,
     window_slice,
@@ -107,11 +106,12 @@ def _attr_value(v: Any) -> Any:
     return json.dumps(v, default=str)
 
 
-class Hdf5EventWriter:
+class Hdf5EventWriter(EventWriter):
     """Streaming writer: append event (and frame) chunks with bounded memory.
 
     Use as a context manager. On a clean exit the temporary file is renamed to ``path``; on an
-    exception it is removed, and an existing ``path`` is left untouched.
+    exception it is removed, and an existing ``path`` is left untouched
+    (:class:`~nrtool.io.base.EventWriter`).
 
     Args:
         path: destination ``.h5`` file.
@@ -122,6 +122,8 @@ class Hdf5EventWriter:
         overwrite: replace an existing file; otherwise an existing file is an error.
     """
 
+    format_name = "nrtool HDF5"
+
     def __init__(
         self,
         path: str | Path,
@@ -131,65 +133,13 @@ class Hdf5EventWriter:
         compression: str | None = "blosc-lz4",
         overwrite: bool = True,
     ) -> None:
-        self.path = Path(path)
-        self.sensor = sensor
-        self._attrs = dict(attrs or {})
         self._filters = _filter_kwargs(compression)
-        if self.path.exists() and not overwrite:
-            msg = f"{self.path}: file exists (pass overwrite=True or choose another name)"
-            raise WriterError(msg)
-        if self.path.is_dir():
-            msg = f"{self.path}: is a directory, expected an output file name"
-            raise WriterError(msg)
-        self._tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.partial")
+        super().__init__(path, sensor, overwrite=overwrite)
+        self._attrs = dict(attrs or {})
         self._h5: h5py.File | None = None
-        self._n = 0
         self._n_on = 0
-        self._last_t: int | None = None
         self._t0: int | None = None
         self._ms_index: list[int] = []
-        self._frames_n = 0
-
-    # -- lifecycle --------------------------------------------------------------------------
-    def __enter__(self) -> Self:
-        self.open()
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        if exc_type is None:
-            self.close()
-        else:
-            self.abort()
-
-    def open(self) -> None:
-        """Create the temporary file and its datasets."""
-        try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._h5 = h5py.File(self._tmp, "w")
-        except OSError as err:
-            msg = f"{self.path}: cannot create output: {err}"
-            raise WriterError(msg) from err
-        g = self._h5.create_group("events")
-        for name, dt in _COLUMNS:
-            g.create_dataset(
-                name,
-                shape=(0,),
-                maxshape=(None,),
-                dtype=dt,
-                chunks=(_CHUNK,),
-                **self._filters,
-            )
-        g.create_dataset("t_offset", data=np.int64(0))
-
-    @property
-    def n_events(self) -> int:
-        """Events written so far."""
-        return self._n
 
     def update_attrs(self, attrs: Mapping[str, Any]) -> None:
         """Add or replace root attributes written at :meth:`close` (e.g. final counts)."""
@@ -201,29 +151,26 @@ class Hdf5EventWriter:
             raise RuntimeError(msg)
         return self._h5
 
-    def write_events(self, ev: EventArray) -> None:
-        """Append one chunk; chunks must be in time order and of this writer's sensor."""
-        h5 = self._file()
-        if ev.sensor != self.sensor:
-            msg = f"{self.path}: chunk sensor {ev.sensor} differs from the file's {self.sensor}"
-            raise WriterError(msg)
-        n = len(ev)
-        if n == 0:
-            return
-        if self._last_t is not None and int(ev.t[0]) < self._last_t:
-            msg = f"{self.path}: event chunks out of order (t {int(ev.t[0])} < {self._last_t})"
-            raise WriterError(msg)
-        g = h5["events"]
+    def _open_tmp(self, tmp: Path) -> None:
+        self._h5 = h5py.File(tmp, "w")
+        g = self._h5.create_group("events")
+        for name, dt in _COLUMNS:
+            g.create_dataset(
+                name, shape=(0,), maxshape=(None,), dtype=dt, chunks=(_CHUNK,), **self._filters
+            )
+        g.create_dataset("t_offset", data=np.int64(0))
+
+    def _write_events(self, ev: EventArray) -> None:
+        g = self._file()["events"]
+        n0, n = self.n_events, len(ev)
         for name, _ in _COLUMNS:
             d = g[name]
-            d.resize((self._n + n,))
-            d[self._n :] = getattr(ev, name)
-        self._update_ms_index(ev.t)
-        self._n += n
+            d.resize((n0 + n,))
+            d[n0:] = getattr(ev, name)
+        self._update_ms_index(ev.t, n0)
         self._n_on += ev.n_on
-        self._last_t = int(ev.t[-1])
 
-    def _update_ms_index(self, t: NDArray[np.int64]) -> None:
+    def _update_ms_index(self, t: NDArray[np.int64], n0: int) -> None:
         if self._t0 is None:
             self._t0 = int(t[0])
         # entry k: first global index with t - t0 >= k ms; extend up to this chunk's last ms.
@@ -231,15 +178,12 @@ class Hdf5EventWriter:
         k_first = len(self._ms_index)
         if k_last >= k_first:
             bounds = self._t0 + 1000 * np.arange(k_first, k_last + 1, dtype=np.int64)
-            idx = np.searchsorted(t, bounds, side="left") + self._n
+            idx = np.searchsorted(t, bounds, side="left") + n0
             self._ms_index.extend(int(i) for i in idx)
 
-    def write_frames(self, frames: FrameStream) -> None:
-        """Append a block of frames (all of one size and colour order)."""
+    def _write_frames(self, frames: FrameStream) -> None:
         h5 = self._file()
-        n = len(frames)
-        if n == 0:
-            return
+        n0, n = self.n_frames, len(frames)
         if "frames" not in h5:
             g = h5.create_group("frames")
             shape = frames.frames.shape[1:]
@@ -257,17 +201,14 @@ class Hdf5EventWriter:
         if g["data"].shape[1:] != frames.frames.shape[1:] or g.attrs["color"] != frames.color:
             msg = f"{self.path}: frame block {frames.frames.shape[1:]} {frames.color} differs"
             raise WriterError(msg)
-        g["data"].resize((self._frames_n + n, *g["data"].shape[1:]))
-        g["data"][self._frames_n :] = frames.frames
-        g["t"].resize((self._frames_n + n,))
-        g["t"][self._frames_n :] = frames.t
-        self._frames_n += n
+        g["data"].resize((n0 + n, *g["data"].shape[1:]))
+        g["data"][n0:] = frames.frames
+        g["t"].resize((n0 + n,))
+        g["t"][n0:] = frames.t
 
-    def close(self) -> None:
-        """Write the attributes and index, close and atomically rename into place."""
+    def _finish(self) -> None:
         h5 = self._file()
-        g = h5["events"]
-        g.create_dataset("ms_to_idx", data=np.asarray(self._ms_index, dtype=np.uint64))
+        h5["events"].create_dataset("ms_to_idx", data=np.asarray(self._ms_index, dtype=np.uint64))
         attrs = {
             "format": FORMAT_NAME,
             "format_version": FORMAT_VERSION,
@@ -276,7 +217,7 @@ class Hdf5EventWriter:
             "time_unit": "us",
             "polarity": "1=ON,0=OFF",
             "producer": _producer(),
-            "n_events": self._n,
+            "n_events": self.n_events,
             "n_on": self._n_on,
             "t0_us": -1 if self._t0 is None else self._t0,
         }
@@ -285,14 +226,11 @@ class Hdf5EventWriter:
             h5.attrs[k] = _attr_value(v)
         h5.close()
         self._h5 = None
-        self._tmp.replace(self.path)
 
-    def abort(self) -> None:
-        """Discard the partial file."""
+    def _discard(self) -> None:
         if self._h5 is not None:
             self._h5.close()
             self._h5 = None
-        self._tmp.unlink(missing_ok=True)
 
 
 def write_events_h5(

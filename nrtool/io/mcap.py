@@ -16,12 +16,10 @@ Foxglove Studio.
 
 from __future__ import annotations
 
-import os
 import struct
 from collections.abc import Iterator
 from pathlib import Path
-from types import TracebackType
-from typing import IO, Any, Self
+from typing import IO, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -29,8 +27,9 @@ from numpy.typing import NDArray
 from nrtool.core.events import EventArray
 from nrtool.core.frames import FrameStream
 from nrtool.core.geometry import SensorGeometry
-from nrtool.errors import ReaderError, WriterError
+from nrtool.errors import ReaderError
 from nrtool.io._chunks import warn_reader
+from nrtool.io.base import EventWriter
 from nrtool.io.messages import (
     MessageRecording,
     Serialization,
@@ -317,7 +316,7 @@ def serialize_image_cdr(
     return b + struct.pack("<II", w * ch, len(data)) + data
 
 
-class McapEventWriter:
+class McapEventWriter(EventWriter):
     """Write events (and frames) to MCAP with ROS2 ``dvs_msgs/EventArray``/``sensor_msgs/Image``.
 
     Each event chunk is split into messages of at most ``events_per_message`` events; log time
@@ -343,51 +342,22 @@ class McapEventWriter:
         frame_id: str = "camera",
         events_per_message: int = 20_000,
     ) -> None:
-        self.path = Path(path)
-        if self.path.is_dir():
-            msg = f"{self.path}: is a directory, expected an output file name"
-            raise WriterError(msg)
-        self.sensor = sensor
+        super().__init__(path, sensor)
         self.events_topic = events_topic
         self.frames_topic = frames_topic
         self.frame_id = frame_id
         self.per_msg = max(1, int(events_per_message))
-        self._tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.partial")
         self._fh: IO[bytes] | None = None
         self._w: Any = None
         self._ev_ch = self._img_ch = -1
         self._seq = 0
-        self._last_t: int | None = None
-        self.n_events = 0
-        self.n_frames = 0
 
-    def __enter__(self) -> Self:
-        self.open()
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        if exc_type is None:
-            self.close()
-        else:
-            self.abort()
-
-    def open(self) -> None:
-        """Create the temporary file and write header, schemas and channels."""
+    def _open_tmp(self, tmp: Path) -> None:
         from mcap.writer import CompressionType, Writer
 
         from nrtool import __version__
 
-        try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._fh = self._tmp.open("wb")
-        except OSError as err:
-            msg = f"{self.path}: cannot create output: {err}"
-            raise WriterError(msg) from err
+        self._fh = tmp.open("wb")
         self._w = Writer(self._fh, compression=CompressionType.ZSTD)
         self._w.start(profile="ros2", library=f"nrtool {__version__}")
         sid = self._w.register_schema(
@@ -403,17 +373,8 @@ class McapEventWriter:
             raise RuntimeError(msg)
         return self._w
 
-    def write_events(self, ev: EventArray) -> None:
-        """Append a time-ordered chunk of events."""
+    def _write_events(self, ev: EventArray) -> None:
         w = self._writer()
-        if ev.sensor != self.sensor:
-            msg = f"{self.path}: chunk sensor {ev.sensor} differs from the file's {self.sensor}"
-            raise WriterError(msg)
-        if not len(ev):
-            return
-        if self._last_t is not None and int(ev.t[0]) < self._last_t:
-            msg = f"{self.path}: event chunks out of order (t {int(ev.t[0])} < {self._last_t})"
-            raise WriterError(msg)
         for a in range(0, len(ev), self.per_msg):
             part = ev[a : a + self.per_msg]
             t_ns = int(part.t[0]) * 1000
@@ -425,11 +386,9 @@ class McapEventWriter:
                 sequence=self._seq,
             )
             self._seq += 1
-        self._last_t = int(ev.t[-1])
-        self.n_events += len(ev)
 
-    def write_frames(self, frames: FrameStream) -> None:
-        """Append frames as ``sensor_msgs/Image`` (mono8, bgr8 or rgb8)."""
+    def _write_frames(self, frames: FrameStream) -> None:
+        # frames become sensor_msgs/Image messages (mono8, bgr8 or rgb8)
         w = self._writer()
         enc = {"gray": "mono8", "bgr": "bgr8", "rgb": "rgb8"}[frames.color]
         for img, t in zip(frames.frames, frames.t, strict=True):
@@ -442,27 +401,16 @@ class McapEventWriter:
                 data=serialize_image_cdr(img, enc, t_ns, self.frame_id),
             )
             self._seq += 1
-        self.n_frames += len(frames)
 
-    def close(self) -> None:
-        """Finish the file (summary, footer) and rename it into place."""
-        w = self._writer()
-        try:
-            w.finish()
-            if self._fh is not None:
-                self._fh.close()
-            self._fh = None
-            self._w = None
-            self._tmp.replace(self.path)
-        except OSError as err:
-            self.abort()
-            msg = f"{self.path}: cannot write ({err})"
-            raise WriterError(msg) from err
+    def _finish(self) -> None:
+        self._writer().finish()  # summary, indexes and footer
+        if self._fh is not None:
+            self._fh.close()
+        self._fh = None
+        self._w = None
 
-    def abort(self) -> None:
-        """Discard the partial file."""
+    def _discard(self) -> None:
         if self._fh is not None:
             self._fh.close()
             self._fh = None
         self._w = None
-        self._tmp.unlink(missing_ok=True)
