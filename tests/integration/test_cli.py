@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-
 from typing import Any
 
 import pytest
@@ -14,8 +13,18 @@ from typer.main import get_command
 from nrtool.cli import app, main
 from nrtool.errors import ReaderError
 
-HEAVY = ("torch", "pybullet", "cv2", "h5py", "pandas", "rosbags", "mcap", "matplotlib",
-         "numba", "dv_processing")
+HEAVY = (
+    "torch",
+    "pybullet",
+    "cv2",
+    "h5py",
+    "pandas",
+    "rosbags",
+    "mcap",
+    "matplotlib",
+    "numba",
+    "dv_processing",
+)
 
 
 def all_command_paths() -> list[list[str]]:
@@ -101,7 +110,8 @@ def test_error_boundary_one_line_exit_1(capsys: pytest.CaptureFixture[str]) -> N
 
 
 def test_console_script_runs() -> None:
-    res = subprocess.run([sys.executable, "-m", "nrtool", "--help"], capture_output=True,
-                         text=True, check=False)
+    res = subprocess.run(
+        [sys.executable, "-m", "nrtool", "--help"], capture_output=True, text=True, check=False
+    )
     assert res.returncode == 0
     assert "emulate" in res.stdout or "Usage" in res.stdout

@@ -18,9 +18,7 @@ def test_every_command_is_in_the_readme() -> None:
     for name, cmd in root.commands.items():  # type: ignore[attr-defined]
         if f"nrtool {name}" not in readme:
             missing.append(name)
-        for sub in getattr(cmd, "commands", {}):
-            if sub not in readme:
-                missing.append(f"{name} {sub}")
+        missing.extend(f"{name} {sub}" for sub in getattr(cmd, "commands", {}) if sub not in readme)
     assert not missing, f"commands missing from README.md: {missing}"
 
 

@@ -16,7 +16,7 @@ class Inner(StageConfig):
 
 class Outer(StageConfig):
     theta: float = 28.0
-    flags: list[int] = [1]
+    flags: tuple[int, ...] = (1,)
     snn: Inner = Inner()
 
 
@@ -31,10 +31,12 @@ def test_frozen_and_unknown_keys_rejected() -> None:
 
 
 def test_overrides_parse_values() -> None:
-    c = build_config(Outer, {"theta": 1}, ["theta=30.5", "snn.w_c=5", "flags=[2, 3]", "snn.mode=bernoulli"])
+    c = build_config(
+        Outer, {"theta": 1}, ["theta=30.5", "snn.w_c=5", "flags=[2, 3]", "snn.mode=bernoulli"]
+    )
     assert c.theta == 30.5
     assert c.snn.w_c == 5.0
-    assert c.flags == [2, 3]
+    assert c.flags == (2, 3)
     assert c.snn.mode == "bernoulli"
     assert apply_overrides({"a": {"b": 1}}, ["a.c=true"]) == {"a": {"b": 1, "c": True}}
     for bad in ("nokey", "=3", "a..b=1"):
@@ -44,11 +46,11 @@ def test_overrides_parse_values() -> None:
 
 def test_load_toml(tmp_path: Path) -> None:
     p = tmp_path / "r.toml"
-    p.write_text('theta = 12\n[snn]\nw_c = 3.5\n')
+    p.write_text("theta = 12\n[snn]\nw_c = 3.5\n")
     c = build_config(Outer, load_toml(p))
     assert (c.theta, c.snn.w_c) == (12.0, 3.5)
     with pytest.raises(ConfigError, match="file not found"):
         load_toml(tmp_path / "missing.toml")
     (tmp_path / "bad.toml").write_text("theta = = 1")
-    with pytest.raises(ConfigError, match="bad.toml: invalid TOML"):
+    with pytest.raises(ConfigError, match=r"bad\.toml: invalid TOML"):
         load_toml(tmp_path / "bad.toml")

@@ -31,15 +31,21 @@ def test_validation_messages() -> None:
         EventArray(z16, z16, np.array([0, 5, 3], np.int64), np.zeros(3, np.uint8), S)
     with pytest.raises(ValueError, match="exceed the sensor"):
         EventArray(
-            np.array([0, 40, 1], np.uint16), z16, np.arange(3, dtype=np.int64),
-            np.zeros(3, np.uint8), S,
+            np.array([0, 40, 1], np.uint16),
+            z16,
+            np.arange(3, dtype=np.int64),
+            np.zeros(3, np.uint8),
+            S,
         )
     with pytest.raises(ValueError, match="0 \\(OFF\\) or 1 \\(ON\\)"):
         EventArray(z16, z16, np.arange(3, dtype=np.int64), np.array([0, 2, 1], np.uint8), S)
     with pytest.raises(ValueError, match="1-D"):
         EventArray(
-            np.zeros((1, 3), np.uint16), z16, np.arange(3, dtype=np.int64),
-            np.zeros(3, np.uint8), S,
+            np.zeros((1, 3), np.uint16),
+            z16,
+            np.arange(3, dtype=np.int64),
+            np.zeros(3, np.uint8),
+            S,
         )
 
 

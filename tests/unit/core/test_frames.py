@@ -44,5 +44,5 @@ def test_parse_size() -> None:
     assert parse_size("160x120") == SensorGeometry(160, 120)
     assert parse_size(" 346 X 260 ").shape == (260, 346)
     for bad in ("160", "axb", "160x", "0x10"):
-        with pytest.raises(ValueError, match="WIDTHxHEIGHT|pixels"):
+        with pytest.raises(ValueError, match=r"WIDTHxHEIGHT|pixels"):
             parse_size(bad)

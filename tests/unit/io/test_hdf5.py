@@ -24,8 +24,11 @@ from nrtool.io.hdf5 import (
 def make_events(rng: np.random.Generator, n: int, sensor: SensorGeometry, span: int) -> EventArray:
     t = np.sort(rng.integers(0, max(span, 1), n)).astype(np.int64) + 1_600_000_000_000_000
     return EventArray.from_arrays(
-        rng.integers(0, sensor.width, n), rng.integers(0, sensor.height, n), t,
-        rng.integers(0, 2, n), sensor,
+        rng.integers(0, sensor.width, n),
+        rng.integers(0, sensor.height, n),
+        t,
+        rng.integers(0, 2, n),
+        sensor,
     )
 
 
@@ -57,8 +60,10 @@ def test_round_trip_random_sizes(n: int, w: int, h: int, span: int, seed: int) -
 
 def test_layout_attributes_and_dsec_compat(tmp_path: Path, rng: np.random.Generator) -> None:
     ev = make_events(rng, 5000, SensorGeometry(346, 260), 3_000_000)
-    fr = FrameStream(rng.integers(0, 255, (3, 260, 346, 3), dtype=np.uint8),
-                     np.array([0, 10, 20], np.int64) + int(ev.t[0]))
+    fr = FrameStream(
+        rng.integers(0, 255, (3, 260, 346, 3), dtype=np.uint8),
+        np.array([0, 10, 20], np.int64) + int(ev.t[0]),
+    )
     p = write_events_h5(tmp_path / "e.h5", ev, fr, attrs={"source": "x.mp4", "params": {"a": 1}})
     with h5py.File(p, "r") as h5:
         assert h5.attrs["format"] == FORMAT_NAME
@@ -94,9 +99,14 @@ def test_streaming_writer_is_atomic(tmp_path: Path, rng: np.random.Generator) ->
     out = tmp_path / "out.h5"
     write_events_h5(out, ev)
     before = out.read_bytes()
-    with pytest.raises(RuntimeError, match="boom"), Hdf5EventWriter(out, sensor) as w:
-        w.write_events(ev[:500])
-        raise RuntimeError("boom")
+
+    def interrupted_write() -> None:
+        with Hdf5EventWriter(out, sensor) as w:
+            w.write_events(ev[:500])
+            raise RuntimeError("boom")
+
+    with pytest.raises(RuntimeError, match="boom"):
+        interrupted_write()
     assert out.read_bytes() == before  # the user's file is untouched
     assert not list(tmp_path.glob(".*partial"))
     with Hdf5EventWriter(tmp_path / "chunks.h5", sensor) as w:
@@ -112,7 +122,9 @@ def test_streaming_writer_is_atomic(tmp_path: Path, rng: np.random.Generator) ->
 
 
 @pytest.mark.parametrize("compression", ["blosc-lz4", "gzip", "lzf", "none", None])
-def test_compression_options(tmp_path: Path, rng: np.random.Generator, compression: str | None) -> None:
+def test_compression_options(
+    tmp_path: Path, rng: np.random.Generator, compression: str | None
+) -> None:
     sensor = SensorGeometry(346, 260)
     ev = make_events(rng, 20_000, sensor, 1_000_000)
     p = tmp_path / f"{compression}.h5"
@@ -137,7 +149,7 @@ def test_reader_errors(tmp_path: Path) -> None:
     with pytest.raises(ReaderError, match="not an nrtool HDF5"):
         NrtoolHdf5Recording(tmp_path / "other.h5")
     (tmp_path / "junk.h5").write_bytes(b"\x89HDF\r\n\x1a\n" + b"\0" * 40)
-    with pytest.raises(ReaderError, match="junk.h5"):
+    with pytest.raises(ReaderError, match=r"junk\.h5"):
         NrtoolHdf5Recording(tmp_path / "junk.h5")
     empty = write_events_h5(tmp_path / "empty.h5", EventArray.empty(SensorGeometry(8, 8)))
     with open_recording(empty) as rec:

@@ -46,8 +46,12 @@ def test_dsec_blosc_compressed_as_published(tmp_path, rng):
     blosc = dict(hdf5plugin.Blosc(cname="zstd", clevel=1, shuffle=hdf5plugin.Blosc.SHUFFLE))
     with h5py.File(path, "w") as f:
         g = f.create_group("events")
-        for name, arr in (("x", x.astype(np.uint16)), ("y", y.astype(np.uint16)),
-                          ("t", t.astype(np.uint32)), ("p", p.astype(np.uint8))):
+        for name, arr in (
+            ("x", x.astype(np.uint16)),
+            ("y", y.astype(np.uint16)),
+            ("t", t.astype(np.uint32)),
+            ("p", p.astype(np.uint8)),
+        ):
             g.create_dataset(name, data=arr, chunks=(512,), **blosc)
         f["t_offset"] = np.int64(0)
     with open_recording(path) as rec:

@@ -15,7 +15,9 @@ from nrtool.transforms import (
     resize_event_image,
 )
 
-labels = arrays(np.int8, st.tuples(st.integers(1, 40), st.integers(1, 40)), elements=st.sampled_from([-1, 0, 1]))
+labels = arrays(
+    np.int8, st.tuples(st.integers(1, 40), st.integers(1, 40)), elements=st.sampled_from([-1, 0, 1])
+)
 
 
 def erosion_reference(img: np.ndarray, s: int) -> np.ndarray:
@@ -87,8 +89,9 @@ def test_rate_map() -> None:
 
 def test_accumulation_rules_and_binning() -> None:
     s = SensorGeometry(4, 2)
-    ev = EventArray.from_arrays([0, 0, 1, 1, 1, 3], [0, 0, 0, 0, 0, 1], [0, 1, 2, 3, 4, 15],
-                                [1, 0, 0, 0, 1, 0], s)
+    ev = EventArray.from_arrays(
+        [0, 0, 1, 1, 1, 3], [0, 0, 0, 0, 0, 1], [0, 1, 2, 3, 4, 15], [1, 0, 0, 0, 1, 0], s
+    )
     assert events_to_image(ev, "on_wins")[0].tolist() == [1, 1, 0, 0]
     assert events_to_image(ev, "last")[0].tolist() == [-1, 1, 0, 0]
     assert events_to_image(ev, "net")[0].tolist() == [0, -1, 0, 0]
@@ -105,8 +108,13 @@ def test_accumulation_rules_and_binning() -> None:
 def test_binning_equals_per_window_accumulation(n: int, seed: int) -> None:
     rng = np.random.default_rng(seed)
     s = SensorGeometry(9, 7)
-    ev = EventArray.from_arrays(rng.integers(0, 9, n), rng.integers(0, 7, n),
-                                np.sort(rng.integers(0, 1000, n)), rng.integers(0, 2, n), s)
+    ev = EventArray.from_arrays(
+        rng.integers(0, 9, n),
+        rng.integers(0, 7, n),
+        np.sort(rng.integers(0, 1000, n)),
+        rng.integers(0, 2, n),
+        s,
+    )
     edges = np.array([0, 100, 450, 451, 1000], np.int64)
     for rule in ("on_wins", "last", "net"):
         stack = event_images_from_events(ev, edges, rule)  # type: ignore[arg-type]
