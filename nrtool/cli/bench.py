@@ -19,6 +19,10 @@ _BENCHES = {
     "emulate": ("nrtool.emulate.bench", "Per-frame emulation time of each method vs numpy."),
     "ingest": ("nrtool.io.bench", "Reader throughput vs the reference readers."),
     "snn": ("nrtool.snn.bench", "SNN presentation time per backend vs a dense numpy network."),
+    "trial": (
+        "nrtool.experiments.bench_trial",
+        "One 12 s Task 1 trial with SNN feedback vs real time.",
+    ),
 }
 
 QuickOpt = Annotated[bool, typer.Option("--quick", help="Fewer repetitions (smoke test).")]

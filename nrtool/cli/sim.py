@@ -59,39 +59,86 @@ def scenarios(
 
 
 def replay_trial(
-    scenario: Annotated[
-        str, typer.Option("--scenario", help="Paper id 0-31, grid id or custom id.")
-    ],
     output: Annotated[Path, typer.Option("-o", "--output", help="Output directory.")],
+    scenario: Annotated[
+        str | None, typer.Option("--scenario", help="Paper id 0-31, grid id or custom id.")
+    ] = None,
     feedback: Annotated[
-        str, typer.Option("--feedback", help="Feedback mode: none (baseline), snn, ...")
+        str,
+        typer.Option("--feedback", help="none (baseline), snn, raw-events or random-events."),
     ] = "none",
+    method: Annotated[
+        str | None, typer.Option("--method", help="Emulation method M0-M5 or dvs (default M1).")
+    ] = None,
     seed: SeedOpt = 0,
     overrides: SetOpt = None,
+    params: Annotated[
+        str | None,
+        typer.Option("--params", help="Parameter set name (default, tuned_task1) or TOML file."),
+    ] = None,
     scenarios_file: Annotated[
         Path | None, typer.Option("--scenarios-file", help="TOML file with [[scenario]] tables.")
     ] = None,
+    video: Annotated[
+        bool, typer.Option("--video", help="Also write camera_events.mp4 (events overlaid).")
+    ] = False,
+    baseline: Annotated[
+        Path | None,
+        typer.Option("--baseline", help="A baseline replay-trial directory to compare with."),
+    ] = None,
+    with_baseline: Annotated[
+        bool, typer.Option("--with-baseline", help="Also run the baseline into DIR/baseline.")
+    ] = False,
+    no_record: Annotated[
+        bool, typer.Option("--no-record", help="Skip recording.h5 (frames and events).")
+    ] = False,
+    from_recording: Annotated[
+        Path | None,
+        typer.Option(
+            "--from-recording",
+            help="Replay a recorded EE trajectory (trajectory.h5, .npz or .csv) kinematically.",
+        ),
+    ] = None,
+    force: Annotated[
+        bool, typer.Option("--force", help="Overwrite a finished output directory.")
+    ] = False,
     no_plot: Annotated[bool, typer.Option("--no-plot", help="Skip the 3D plot.")] = False,
     as_json: JsonOpt = False,
 ) -> None:
-    """Replay one closed-loop trial in pybullet; write metrics.json, trajectory.h5 and a plot."""
+    """Replay one closed-loop trial in pybullet; write metrics, trajectory, recording and a plot."""
+    from nrtool.errors import ConfigError
     from nrtool.experiments.scenarios import get_scenario, load_scenarios_toml
-    from nrtool.experiments.trial import replay_trial as run
 
     custom = load_scenarios_toml(scenarios_file) if scenarios_file else ()
-    sc = get_scenario(scenario, custom)
-    doc = run(
-        sc, output, feedback=feedback, seed=seed, overrides=tuple(overrides or ()),
-        plot=not no_plot,
-    )  # fmt: skip
+    sc = get_scenario(scenario, custom) if scenario is not None else None
+    if from_recording is not None:
+        from nrtool.experiments.replay import replay_recording
+
+        doc = replay_recording(from_recording, output, scenario=sc, plot=not no_plot, force=force)
+        label = f"recording {from_recording}"
+    else:
+        if sc is None:
+            msg = "--scenario is required (or give --from-recording)"
+            raise ConfigError(msg)
+        from nrtool.experiments.trial import replay_trial as run
+
+        doc = run(
+            sc, output, feedback=feedback, seed=seed, overrides=tuple(overrides or ()),
+            params=params, method=method, plot=not no_plot, record=not no_record, video=video,
+            baseline=baseline, run_baseline=with_baseline, force=force,
+        )  # fmt: skip
+        label = f"scenario {sc.id} ({sc.description}), feedback {feedback}, seed {seed}"
     if as_json:
         typer.echo(json.dumps(doc["metrics"], indent=2, sort_keys=True))
         return
     m = doc["metrics"]
+    extra = ""
+    if "vs_baseline" in doc:
+        r = doc["vs_baseline"]
+        extra = f"; vs baseline T x{r.get('T_ratio', 0):.2f}, l_Y x{r.get('l_Y_ratio', 0):.2f}"
     console().print(
-        f"scenario {sc.id} ({sc.description}), feedback {feedback}, seed {seed}: "
-        f"S={m['S']} N_collisions={m['N_collisions']} d_G={m['d_G']:.3f} m "
-        f"l_Y={m['l_Y']:.3f} m T={m['T']:.2f} s ({m['reason']}) → {output}"
+        f"{label}: S={m['S']} N_collisions={m['N_collisions']} d_G={m['d_G']:.3f} m "
+        f"l_Y={m['l_Y']:.3f} m T={m['T']:.2f} s ({m['reason']}){extra} → {output}"
     )
 
 

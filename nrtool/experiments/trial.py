@@ -2,41 +2,54 @@
 
 ``replay_trial`` resolves a :class:`~nrtool.experiments.scenarios.Scenario` into a trial, builds
 the φ source named by ``feedback`` from :data:`FEEDBACKS`, runs :func:`nrtool.sim.loop.run_trial`
-and writes into the output directory (each file under a temporary name, then renamed):
+and writes into the output directory (each file under a temporary name, then renamed;
+``metrics.json`` last, so its presence marks a finished trial):
 
-* ``metrics.json`` — the §10 trial metrics, the per-stage compute times (mean per call and
-  total, like the paper's computation-times table), scenario, seed and settings;
+* ``metrics.json`` — the §10 trial metrics, the per-stage compute times (mean per call, total
+  and share, like the paper's computation-times table), scenario, seed, parameter set and both
+  configs, the baseline's metrics and the ratios T/T_base, l_Y/l_base when a baseline is known;
 * ``trajectory.h5`` — every per-tick array of the :class:`~nrtool.core.trajectory.Trajectory`
-  under ``/trajectory`` (format ``nrtool-trajectory`` v1);
-* ``trajectory.png`` — a 3D plot of the EE path, the baseline reference and the obstacle.
+  under ``/trajectory`` (format ``nrtool-trajectory`` v1) and, for perception feedbacks, one row
+  per perception iteration under ``/perception`` (time, source frame time, event, input-pixel,
+  spike and obstacle-point counts, decoded image-plane φ̃);
+* ``recording.h5`` — the rendered camera frames and the emulated events of the presented event
+  images (nrtool HDF5, readable by :func:`nrtool.io.open_recording`, ``nrtool inspect``,
+  ``nrtool snn --frames`` and ``nrtool emulate``); only for perception feedbacks, or for the
+  baseline with ``record_frames``;
+* ``trajectory.png`` — a 3D plot of the EE path, the pre-planned reference, the obstacle and the
+  baseline path when one is known;
+* ``camera_events.mp4`` (``video=True``) — the camera view with the events overlaid.
 
 Feedback factories (``FEEDBACKS``) take ``(seed, options)`` and return a
-:class:`~nrtool.plan.protocols.Feedback`. Only ``none`` (the baseline) is built in here; the
-SNN-based modes (``snn``, ``raw-events``, ``random-events``) are registered by the pipeline
-wiring with ``FEEDBACKS.register_lazy(name, "module:factory")``.
+:class:`~nrtool.plan.protocols.Feedback`. ``none`` (the baseline) is built in; ``snn``,
+``raw-events`` and ``random-events`` live in :mod:`nrtool.experiments.feedback`.
 """
 
 from __future__ import annotations
 
 import json
 import os
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
-from nrtool.core.config import build_config
 from nrtool.core.registry import Registry
 from nrtool.core.trajectory import Trajectory
-from nrtool.errors import ConfigError, WriterError
+from nrtool.errors import ReaderError, WriterError
 from nrtool.experiments.scenarios import Scenario
 from nrtool.plan.protocols import Feedback, ZeroFeedback
 
 __all__ = [
     "FEEDBACKS",
+    "PERCEPTION_FIELDS",
     "TRAJECTORY_FORMAT",
+    "check_output_dir",
+    "compute_table",
     "plot_trajectory",
+    "read_perception_h5",
     "read_trajectory_h5",
     "replay_trial",
     "write_trajectory_h5",
@@ -46,17 +59,48 @@ TRAJECTORY_FORMAT = "nrtool-trajectory"
 FeedbackFactory = Callable[[int, Mapping[str, Any]], Feedback]
 FEEDBACKS: Registry[FeedbackFactory] = Registry("feedback mode", group="nrtool.feedbacks")
 FEEDBACKS.add("none", lambda seed, options: ZeroFeedback())
+FEEDBACKS.register_lazy("snn", "nrtool.experiments.feedback:snn_feedback")
+FEEDBACKS.register_lazy("raw-events", "nrtool.experiments.feedback:raw_events_feedback")
+FEEDBACKS.register_lazy("random-events", "nrtool.experiments.feedback:random_events_feedback")
+
+#: per-perception-iteration columns of ``/perception`` (float64 each)
+PERCEPTION_FIELDS = (
+    "t_s",
+    "presented",
+    "frame_t_us",
+    "n_events",
+    "n_input_pixels",
+    "n_spikes",
+    "n_spikes_all",
+    "n_obstacle_points",
+    "phi_u",
+    "phi_v",
+)
+MARKER = "metrics.json"
 
 
 def _tmp(path: Path) -> Path:
     return path.with_name(f".{path.name}.{os.getpid()}.tmp")
 
 
-def write_trajectory_h5(path: Path, traj: Trajectory) -> Path:
+def perception_table(info: Sequence[Mapping[str, float]]) -> dict[str, NDArray[np.float64]]:
+    """Stack the feedback's per-call ``info`` rows into float64 (n,) columns (missing → NaN)."""
+    return {
+        k: np.asarray([float(r.get(k, np.nan)) for r in info], dtype=np.float64)
+        for k in PERCEPTION_FIELDS
+    }
+
+
+def write_trajectory_h5(
+    path: Path,
+    traj: Trajectory,
+    perception: Mapping[str, NDArray[np.float64]] | None = None,
+) -> Path:
     """Write a trajectory to HDF5 (temporary name + rename).
 
     Layout: ``/trajectory/<field>`` datasets (float64/bool, see
-    :data:`nrtool.core.trajectory.TRAJECTORY_FIELDS`) plus ``start``/``goal``; root attributes
+    :data:`nrtool.core.trajectory.TRAJECTORY_FIELDS`) plus ``start``/``goal``; optional
+    ``/perception/<column>`` float64 (m,) datasets (:data:`PERCEPTION_FIELDS`); root attributes
     ``format``, ``format_version``, ``reason``, ``pair_names`` (JSON) and ``meta`` (JSON).
     """
     import h5py
@@ -72,6 +116,10 @@ def write_trajectory_h5(path: Path, traj: Trajectory) -> Path:
             g = f.create_group("trajectory")
             for name, arr in traj.arrays().items():
                 g.create_dataset(name, data=np.asarray(arr))
+            if perception is not None:
+                pg = f.create_group("perception")
+                for name, col in perception.items():
+                    pg.create_dataset(name, data=np.asarray(col, dtype=np.float64))
         tmp.replace(path)
     except OSError as err:
         tmp.unlink(missing_ok=True)
@@ -80,11 +128,24 @@ def write_trajectory_h5(path: Path, traj: Trajectory) -> Path:
     return path
 
 
-def read_trajectory_h5(path: Path) -> Trajectory:
-    """Read a file written by :func:`write_trajectory_h5`."""
+def is_trajectory_h5(path: Path) -> bool:
+    """Whether ``path`` is an HDF5 file written by :func:`write_trajectory_h5`."""
     import h5py
 
-    from nrtool.errors import ReaderError
+    try:
+        with h5py.File(path, "r") as f:
+            return bool(f.attrs.get("format") == TRAJECTORY_FORMAT)
+    except OSError:
+        return False
+
+
+def read_trajectory_h5(path: Path) -> Trajectory:
+    """Read a file written by :func:`write_trajectory_h5`.
+
+    Raises:
+        ReaderError: not such a file or unreadable.
+    """
+    import h5py
 
     try:
         with h5py.File(path, "r") as f:
@@ -103,8 +164,34 @@ def read_trajectory_h5(path: Path) -> Trajectory:
         raise ReaderError(msg) from err
 
 
-def plot_trajectory(path: Path, traj: Trajectory, reference: np.ndarray | None = None) -> Path:
-    """Save a 3D plot of the EE path (Agg backend; temporary name + rename)."""
+def read_perception_h5(path: Path) -> dict[str, NDArray[np.float64]]:
+    """Read the ``/perception`` table of a trajectory file ({} when it has none)."""
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as f:
+            if "perception" not in f:
+                return {}
+            return {k: np.asarray(v[()], dtype=np.float64) for k, v in f["perception"].items()}
+    except OSError as err:
+        msg = f"{path}: cannot read trajectory: {err}"
+        raise ReaderError(msg) from err
+
+
+def plot_trajectory(
+    path: Path,
+    traj: Trajectory,
+    reference: np.ndarray | None = None,
+    baseline: Trajectory | None = None,
+) -> Path:
+    """Save a 3D plot of the EE path (Agg backend; temporary name + rename).
+
+    Args:
+        path: output PNG.
+        traj: the trial.
+        reference: float64 (m, 3) pre-planned path Y_ref, or None.
+        baseline: the baseline trial of the same scenario, drawn in grey, or None.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -114,6 +201,11 @@ def plot_trajectory(path: Path, traj: Trajectory, reference: np.ndarray | None =
     ax = fig.add_subplot(projection="3d")
     y = traj.y
     ax.plot(y[:, 0], y[:, 1], y[:, 2], color="tab:green", label="EE path")
+    extra = [y]
+    if baseline is not None:
+        yb = baseline.y
+        ax.plot(yb[:, 0], yb[:, 1], yb[:, 2], color="0.55", lw=1.0, label="baseline")
+        extra.append(yb)
     if reference is not None and len(reference) > 1:
         ax.plot(reference[:, 0], reference[:, 1], reference[:, 2], "k--", lw=0.8, label="Y_ref")
     ob = traj.obstacle
@@ -126,7 +218,7 @@ def plot_trajectory(path: Path, traj: Trajectory, reference: np.ndarray | None =
         ax.scatter(y[hit, 0], y[hit, 1], y[hit, 2], color="tab:orange", s=6, label="overlap")
     ax.scatter(*traj.start, color="tab:blue", s=30, label="start")
     ax.scatter(*traj.goal, color="k", marker="x", s=40, label="goal")
-    pts = np.vstack([y, traj.start[None], traj.goal[None], ob[ok]])
+    pts = np.vstack([*extra, traj.start[None], traj.goal[None], ob[ok]])
     centre = (pts.max(0) + pts.min(0)) / 2
     half = max(float((pts.max(0) - pts.min(0)).max()) / 2, 0.05)
     ax.set_xlim(centre[0] - half, centre[0] + half)
@@ -144,7 +236,8 @@ def plot_trajectory(path: Path, traj: Trajectory, reference: np.ndarray | None =
     return path
 
 
-def _write_json(path: Path, obj: Mapping[str, Any]) -> None:
+def write_json(path: Path, obj: Mapping[str, Any]) -> None:
+    """Write JSON under a temporary name and rename."""
     tmp = _tmp(path)
     tmp.write_text(json.dumps(obj, indent=2, sort_keys=True, default=_json_default) + "\n")
     tmp.replace(path)
@@ -158,6 +251,83 @@ def _json_default(o: object) -> Any:
     return str(o)
 
 
+def check_output_dir(out_dir: Path, force: bool) -> None:
+    """Refuse to overwrite a finished trial directory unless ``force``.
+
+    A directory holding ``metrics.json`` is finished (that file is written last); without it,
+    the directory is an interrupted run and is reused (its partial files are replaced).
+
+    Raises:
+        WriterError: ``out_dir`` is a file, or a finished trial and ``force`` is False.
+    """
+    if out_dir.exists() and not out_dir.is_dir():
+        msg = f"-o {out_dir}: exists and is not a directory"
+        raise WriterError(msg)
+    if (out_dir / MARKER).exists() and not force:
+        msg = (
+            f"-o {out_dir}: holds a finished trial ({MARKER}); pass --force to overwrite it "
+            "or choose another directory"
+        )
+        raise WriterError(msg)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if force:
+        (out_dir / MARKER).unlink(missing_ok=True)
+    for stale in out_dir.glob(".*.tmp"):
+        stale.unlink(missing_ok=True)
+
+
+def compute_table(timings_s: Mapping[str, float], calls: Mapping[str, int]) -> dict[str, Any]:
+    """Per-stage compute times like the paper's table "Mean computation times".
+
+    Returns:
+        ``{stage: {total_s, calls, mean_s, share}}`` for every stage, plus ``perception``
+        (emulate + snn + decode per perception iteration, the paper's total pipeline latency
+        row) and ``total_s``.
+    """
+    total = float(sum(timings_s.values()))
+    out: dict[str, Any] = {}
+    for k, v in timings_s.items():
+        n = int(calls.get(k, 0))
+        out[k] = {
+            "total_s": float(v),
+            "calls": n,
+            "mean_s": float(v) / n if n else 0.0,
+            "share": float(v) / total if total > 0 else 0.0,
+        }
+    n_it = max(int(calls.get(k, 0)) for k in ("emulate", "snn", "decode"))
+    p_tot = sum(float(timings_s.get(k, 0.0)) for k in ("emulate", "snn", "decode"))
+    out["perception"] = {
+        "total_s": p_tot,
+        "calls": n_it,
+        "mean_s": p_tot / n_it if n_it else 0.0,
+        "share": p_tot / total if total > 0 else 0.0,
+    }
+    out["total_s"] = total
+    return out
+
+
+def _load_baseline(path: Path) -> Trajectory:
+    p = path / "trajectory.h5" if path.is_dir() else path
+    if not p.exists():
+        msg = f"--baseline {path}: no trajectory.h5 there (a replay-trial output directory)"
+        raise ReaderError(msg)
+    return read_trajectory_h5(p)
+
+
+def _with_meta(traj: Trajectory, extra: Mapping[str, Any]) -> Trajectory:
+    return Trajectory.from_arrays(
+        traj.arrays(), reason=traj.reason, pair_names=traj.pair_names, meta={**traj.meta, **extra}
+    )
+
+
+def _ratios(m: Mapping[str, Any], b: Mapping[str, Any]) -> dict[str, float]:
+    out = {}
+    for k in ("T", "l_Y"):
+        if float(b[k]) > 0:
+            out[f"{k}_ratio"] = float(m[k]) / float(b[k])
+    return out
+
+
 def replay_trial(
     scenario: Scenario,
     out_dir: Path,
@@ -165,65 +335,223 @@ def replay_trial(
     feedback: str = "none",
     seed: int = 0,
     overrides: tuple[str, ...] = (),
+    params: str | Path | None = None,
+    method: str | None = None,
     feedback_options: Mapping[str, Any] | None = None,
     asset_dir: Path | None = None,
     plot: bool = True,
+    record: bool = True,
+    video: bool = False,
+    baseline: Path | None = None,
+    run_baseline: bool = False,
+    force: bool = False,
 ) -> dict[str, Any]:
-    """Run one trial and write ``metrics.json``, ``trajectory.h5`` and ``trajectory.png``.
+    """Run one trial and write its artefacts (module docstring).
 
     Args:
         scenario: what to run.
-        out_dir: output directory (created).
+        out_dir: output directory (created; a finished one needs ``force``).
         feedback: name in :data:`FEEDBACKS`.
-        seed: root seed of the trial.
-        overrides: dotted ``--set`` overrides of :class:`nrtool.sim.loop.LoopConfig`.
-        feedback_options: passed to the feedback factory.
+        seed: root seed of the trial (camera noise, Poisson trains, random events).
+        overrides: dotted ``--set`` overrides (loop keys, or ``method``/``emulate``/``snn``/
+            ``decode`` for the feedback).
+        params: a named parameter set or a TOML file (:mod:`nrtool.experiments.params`).
+        method: emulation method (``--method``), overriding the parameter set's.
+        feedback_options: extra options for a third-party feedback factory (the built-in
+            perception modes take their config from ``params``/``overrides``).
         asset_dir: asset cache root.
         plot: write the 3D plot.
+        record: write ``recording.h5`` (frames and events) for perception feedbacks.
+        video: write ``camera_events.mp4`` (renders every camera tick; the trajectory is
+            unchanged because the pixel noise is drawn per tick).
+        baseline: a baseline trial (directory or trajectory file) to compare with and plot.
+        run_baseline: also run the baseline (feedback ``none``, same seed and loop settings)
+            into ``baseline/`` and compare with it.
+        force: overwrite a finished ``out_dir``.
 
     Returns:
         The content of ``metrics.json``.
+
+    Raises:
+        ConfigError: bad parameter set or override.
+        WriterError: ``out_dir`` holds a finished trial and ``force`` is False.
     """
+    from nrtool.experiments.params import resolve_params
     from nrtool.metrics.trajectory import trial_metrics
     from nrtool.plan.dmp import Dmp
-    from nrtool.sim.loop import STAGES, LoopConfig, run_trial
+    from nrtool.sim.loop import run_trial
 
-    try:
-        cfg = build_config(LoopConfig, {}, overrides)
-    except ConfigError as err:
-        msg = f"--set {err}"
-        raise ConfigError(msg) from None
+    resolved = resolve_params(params, overrides, method=method)
+    check_output_dir(out_dir, force)
+    base_traj = _load_baseline(baseline) if baseline is not None else None
+    cfg = resolved.loop
+    perceptive = feedback.strip().lower() != "none"
+    opts: dict[str, Any] = dict(feedback_options or {})
+    if perceptive and feedback.strip().lower() in ("snn", "raw-events", "random-events"):
+        opts = {"config": resolved.feedback, "record": record or video}
     factory = FEEDBACKS.get(feedback)
-    fb = factory(seed, dict(feedback_options or {}))
+    fb = factory(seed, opts)
+    want_frames = (record and perceptive) or video
+    run_cfg = cfg.model_copy(
+        update={"record_frames": cfg.record_frames or want_frames, "render_all_ticks": video}
+    )
     spec = scenario.trial_spec()
-    result = run_trial(spec, cfg, fb, seed=seed, asset_dir=asset_dir)
-    traj = result.trajectory
+    result = run_trial(spec, run_cfg, fb, seed=seed, asset_dir=asset_dir)
+    traj = _with_meta(
+        result.trajectory,
+        {
+            "scenario": scenario.id,
+            "scenario_json": scenario.model_dump_json(),
+            "feedback": feedback,
+            "params": resolved.source,
+            "delta_g": cfg.motion.delta_g,
+        },
+    )
     metrics = trial_metrics(traj, delta_g=cfg.motion.delta_g)
-    stages = {
-        k: {
-            "total_s": result.timings_s[k],
-            "calls": result.calls[k],
-            "mean_s": result.timings_s[k] / result.calls[k] if result.calls[k] else 0.0,
-        }
-        for k in STAGES
-    }
     doc: dict[str, Any] = {
         "scenario": scenario.model_dump(mode="json"),
         "feedback": feedback,
         "seed": seed,
         "metrics": metrics,
-        "compute_times": stages,
+        "compute_times": compute_table(result.timings_s, result.calls),
         "wall_s": result.wall_s,
         "trajectory_sha256": traj.digest(),
         "settings": cfg.model_dump(mode="json"),
+        "params": resolved.source,
         "meta": dict(traj.meta),
     }
-    out_dir.mkdir(parents=True, exist_ok=True)
-    write_trajectory_h5(out_dir / "trajectory.h5", traj)
+    if perceptive:
+        doc["feedback_config"] = resolved.feedback.model_dump(mode="json")
+        doc["perception_calls"] = len(result.feedback_info)
+        doc["presentations"] = int(sum(r.get("presented", 0.0) for r in result.feedback_info))
+    if run_baseline:
+        bdoc = replay_trial(
+            scenario, out_dir / "baseline", feedback="none", seed=seed, overrides=overrides,
+            params=params, asset_dir=asset_dir, plot=False, record=False, force=True,
+        )  # fmt: skip
+        base_traj = read_trajectory_h5(out_dir / "baseline" / "trajectory.h5")
+        doc["baseline"] = {"source": "baseline/", "metrics": bdoc["metrics"]}
+    elif base_traj is not None:
+        doc["baseline"] = {
+            "source": str(baseline),
+            "metrics": trial_metrics(base_traj, delta_g=cfg.motion.delta_g),
+        }
+    if "baseline" in doc:
+        doc["vs_baseline"] = _ratios(metrics, doc["baseline"]["metrics"])
+    info = result.feedback_info
+    write_trajectory_h5(
+        out_dir / "trajectory.h5", traj, perception_table(info) if perceptive else None
+    )
+    presentations = list(getattr(fb, "presentations", []) or [])
+    if result.frames is not None and (record and (perceptive or cfg.record_frames)):
+        write_recording(
+            out_dir / "recording.h5", result.frames, presentations, scenario, seed, resolved
+        )
+        doc["recording"] = "recording.h5"
+    if video and result.frames is not None:
+        write_video(out_dir / "camera_events.mp4", result.frames, presentations, cfg)
+        doc["video"] = "camera_events.mp4"
     if plot:
         ref = None
         if spec.variant == "path":
             ref = Dmp(traj.start, traj.goal, cfg.motion.dmp).rollout_reference()
-        plot_trajectory(out_dir / "trajectory.png", traj, ref)
-    _write_json(out_dir / "metrics.json", doc)
+        plot_trajectory(out_dir / "trajectory.png", traj, ref, base_traj)
+    write_json(out_dir / MARKER, doc)
     return doc
+
+
+def _events_of(presentations: list[Any], width: int, height: int) -> Any:
+    from nrtool.core.events import EventArray
+    from nrtool.core.frames import EventImageStack
+    from nrtool.core.geometry import SensorGeometry
+    from nrtool.emulate import images_to_events
+
+    sensor = SensorGeometry(width, height)
+    if not presentations:
+        return EventArray.empty(sensor)
+    stack = EventImageStack(
+        np.stack([p.image for p in presentations]).astype(np.int8),
+        np.asarray([p.t_us for p in presentations], np.int64),
+    )
+    return images_to_events(stack)
+
+
+def write_recording(
+    path: Path,
+    frames: Any,
+    presentations: list[Any],
+    scenario: Scenario,
+    seed: int,
+    resolved: Any,
+) -> Path:
+    """Write the rendered frames and the presented event images as nrtool HDF5.
+
+    Events: every non-zero pixel of each presented event image (at the emulator resolution,
+    before erosion) becomes one event stamped with its source frame's time — the layout of
+    ``nrtool emulate`` output, so ``nrtool snn --frames`` presents one image per frame.
+    """
+    from nrtool.core.geometry import SensorGeometry
+    from nrtool.io.hdf5 import Hdf5EventWriter
+
+    h, w = int(frames.frames.shape[1]), int(frames.frames.shape[2])
+    events = _events_of(presentations, w, h)
+    fcfg = resolved.feedback
+    attrs = {
+        "source": f"nrtool replay-trial --scenario {scenario.id} --seed {seed}",
+        "scenario": scenario.id,
+        "seed": int(seed),
+        "params_set": resolved.source,
+        "method": fcfg.method.lower(),
+        "params_json": json.dumps(fcfg.emulate, sort_keys=True),
+        "erosion": 0,
+        "presentations_t_us": json.dumps([int(p.t_us) for p in presentations]),
+        "renderer": "pybullet TinyRenderer",
+        "size": f"{w}x{h}",
+    }
+    with Hdf5EventWriter(path, SensorGeometry(w, h), attrs) as wr:
+        if len(events):
+            wr.write_events(events)
+        wr.write_frames(frames)
+    return path
+
+
+#: BGR colours of the overlay (ON red, OFF blue, as ``nrtool emulate --preview``)
+_ON = (0, 0, 255)
+_OFF = (255, 0, 0)
+
+
+def write_video(
+    path: Path, frames: Any, presentations: list[Any], cfg: Any, scale: int = 4
+) -> Path:
+    """Write the camera view with the presented events overlaid (mp4v; temp name + rename).
+
+    Each frame shows the newest event image presented at or before it (the SNN's view), ON red
+    and OFF blue, over the dimmed frame, upscaled ``scale``× with nearest-neighbour.
+    """
+    import cv2
+
+    n, h, w = frames.frames.shape[:3]
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.partial.mp4")
+    size = (w * scale, h * scale)
+    wr = cv2.VideoWriter(str(tmp), cv2.VideoWriter.fourcc(*"mp4v"), float(cfg.camera.rate_hz), size)
+    if not wr.isOpened():
+        msg = f"{path}: OpenCV cannot write an mp4v video here"
+        raise WriterError(msg)
+    try:
+        pt = np.asarray([p.t_us for p in presentations], np.int64)
+        for i in range(n):
+            img = (frames.frames[i] // 2).astype(np.uint8)
+            k = int(np.searchsorted(pt, frames.t[i], side="right")) - 1
+            if k >= 0:
+                ev = presentations[k].image
+                img[ev > 0] = _ON
+                img[ev < 0] = _OFF
+            big = cv2.resize(img, size, interpolation=cv2.INTER_NEAREST)
+            wr.write(big)
+    except BaseException:
+        wr.release()
+        tmp.unlink(missing_ok=True)
+        raise
+    wr.release()
+    tmp.replace(path)
+    return path

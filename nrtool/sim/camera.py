@@ -87,13 +87,17 @@ class WristCamera:
         return out
 
     def render(
-        self, tool_pos: NDArray[np.float64], tool_rot: NDArray[np.float64]
+        self,
+        tool_pos: NDArray[np.float64],
+        tool_rot: NDArray[np.float64],
+        rng: np.random.Generator | None = None,
     ) -> NDArray[np.uint8]:
         """Render one frame.
 
         Args:
             tool_pos: float64 (3,), tool position [m].
             tool_rot: float64 (3, 3), tool rotation (column 2 = approach, column 1 = up).
+            rng: generator of this frame's pixel noise (default: the camera's own stream).
 
         Returns:
             uint8 (H, W, 3) BGR image.
@@ -118,7 +122,8 @@ class WristCamera:
         img = np.asarray(rgba, dtype=np.uint8).reshape(c.height, c.width, 4)
         bgr = np.ascontiguousarray(img[..., 2::-1])
         if c.noise_std > 0:
-            noise = self.rng.normal(0.0, c.noise_std * 255.0, size=bgr.shape)
+            gen = self.rng if rng is None else rng
+            noise = gen.normal(0.0, c.noise_std * 255.0, size=bgr.shape)
             bgr = np.clip(np.rint(bgr + noise), 0, 255).astype(np.uint8)
         return bgr
 

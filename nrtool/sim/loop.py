@@ -99,6 +99,10 @@ class LoopConfig(StageConfig):
     render_baseline: bool = Field(
         False, description="render camera frames even when the feedback needs none"
     )
+    render_all_ticks: bool = Field(
+        False,
+        description="render every camera tick (recordings, videos); the trajectory is unchanged",
+    )
     collision_tolerance: float = Field(0.0, ge=0, description="penetration depth to count [m]")
 
 
@@ -172,7 +176,9 @@ def run_trial(
         spec: the resolved trial.
         config: loop settings.
         feedback: φ source (None: the ``none`` baseline, φ = 0).
-        seed: root seed; the camera noise draws from ``stage_rng(seed, "camera")``.
+        seed: root seed; the pixel noise of camera tick j draws from
+            ``stage_rng(seed, "camera", j)``, so rendering more or fewer ticks (recordings,
+            ``render_all_ticks``) never changes the frames the feedback sees.
         asset_dir: asset cache root (default ``$NRTOOL_CACHE_DIR`` or ``~/.cache/nrtool``).
 
     Returns:
@@ -210,7 +216,11 @@ def run_trial(
         motion_end_s = max((ob.motion_end_s for _, ob in obstacles), default=0.0)
         fb.reset()
         policy = fb.frame_policy
-        render_all = cfg.render_baseline or cfg.record_frames
+        # record_frames keeps what is rendered; only a baseline (which renders nothing) renders
+        # every tick for it, so that recording never changes what a feedback sees
+        render_all = (
+            cfg.render_baseline or cfg.render_all_ticks or (cfg.record_frames and policy == "none")
+        )
         rows: dict[str, list[NDArray[np.float64]]] = {
             k: [] for k in ("y", "y_target", "v_cmd", "phi", "phi_decoded", "q", "obstacle")
         }
@@ -270,7 +280,7 @@ def run_trial(
                 if need:
                     t0 = time.perf_counter()
                     p, r = arm.tool_pose()
-                    frame = camera.render(p, r)
+                    frame = camera.render(p, r, stage_rng(seed, "camera", j))
                     timings["render"] += time.perf_counter() - t0
                     calls["render"] += 1
                     t_us = round(t * 1e6)

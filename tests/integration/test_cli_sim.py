@@ -64,17 +64,78 @@ def test_replay_trial_errors(capsys, tmp_path):
     assert code == 1
     assert "unknown scenario" in err
     code, _, err = _run(
-        capsys, ["replay-trial", "--scenario", "12", "-o", str(tmp_path), "--feedback", "snn"]
+        capsys, ["replay-trial", "--scenario", "12", "-o", str(tmp_path), "--feedback", "snnx"]
     )
     assert code == 1
-    assert "feedback mode 'snn'" in err
+    assert "feedback mode 'snnx'" in err
+    code, _, err = _run(capsys, ["replay-trial", "-o", str(tmp_path / "x"), "--feedback", "snn"])
+    assert code == 1
+    assert "--scenario is required" in err
+    code, _, err = _run(
+        capsys,
+        ["replay-trial", "--scenario", "12", "-o", str(tmp_path), "--set", "emulate.thetaa=3"],
+    )
+    assert code == 1
+    assert "emulate" in err
+    assert "unknown key" in err
+    code, _, err = _run(
+        capsys, ["replay-trial", "--scenario", "12", "-o", str(tmp_path), "--params", "nope"]
+    )
+    assert code == 1
+    assert "--params 'nope'" in err
     code, _, err = _run(
         capsys, ["replay-trial", "--scenario", "12", "-o", str(tmp_path), "--set", "motion.x=1"]
     )
     assert code == 1
     assert "--set motion.x: unknown key" in err
-    code, _, _ = _run(capsys, ["replay-trial", "-o", str(tmp_path)])
+    code, _, _ = _run(capsys, ["replay-trial"])
     assert code == 2
+
+
+@pytest.mark.sim
+def test_replay_trial_snn_recording_and_from_recording(capsys, tmp_path, monkeypatch):
+    monkeypatch.setenv("NRTOOL_CACHE_DIR", str(tmp_path / "cache"))
+    out_dir = tmp_path / "snn"
+    args = [
+        "replay-trial", "--scenario", "13", "--feedback", "snn", "--method", "M1", "--seed", "3",
+        "-o", str(out_dir), "--set", "motion.timeout_s=1.0", "--set", "emulate.theta=30",
+        "--set", "snn.erosion=0",
+    ]  # fmt: skip
+    code, out, err = _run(capsys, args)
+    assert code == 0, err
+    assert "feedback snn" in out
+    doc = json.loads((out_dir / "metrics.json").read_text())
+    assert doc["feedback_config"]["method"] == "m1"
+    assert doc["feedback_config"]["emulate"] == {"theta": 30}
+    assert doc["compute_times"]["snn"]["calls"] == doc["presentations"]
+    assert doc["presentations"] == doc["perception_calls"] - 1  # the first has one frame
+    # a finished directory is not overwritten without --force
+    code, _, err = _run(capsys, args)
+    assert code == 1
+    assert "--force" in err
+    code, _, err = _run(capsys, [*args, "--force"])
+    assert code == 0, err
+    # the recording is read back by inspect and snn
+    code, out, err = _run(capsys, ["inspect", str(out_dir / "recording.h5")])
+    assert code == 0, err
+    assert "frames" in out
+    code, _, err = _run(
+        capsys, ["snn", str(out_dir / "recording.h5"), "--frames", "-o", str(tmp_path / "s.h5")]
+    )
+    assert code == 0, err
+    code, out, err = _run(
+        capsys,
+        ["replay-trial", "--from-recording", str(out_dir / "trajectory.h5"),
+         "-o", str(tmp_path / "rep"), "--json"],
+    )  # fmt: skip
+    assert code == 0, err
+    assert json.loads(out) == doc["metrics"]
+
+
+def test_bench_trial_is_registered(capsys):
+    code, out, _ = _run(capsys, ["bench", "--help"])
+    assert code == 0
+    assert "trial" in out
 
 
 def test_import_cli_does_not_import_pybullet():

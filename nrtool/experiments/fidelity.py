@@ -1,0 +1,165 @@
+"""The fidelity protocol: success, T and l_Y per scenario, with SNN feedback and the baseline.
+
+``python -m nrtool.experiments.fidelity --params tuned_task1 --trials 20 --scenarios 12-16
+--baseline-trials 3 --workers 2 -o reports/fidelity.json`` runs, for every scenario, ``trials``
+closed-loop trials with the ``snn`` feedback (seeds 0 … trials−1) and ``baseline-trials``
+trials without feedback, in a process pool, and writes one JSON document with the per-trial
+metrics and a per-scenario summary (success rate with its Wilson 95 % interval, mean
+N_collisions, T, l_Y, d_G, timeouts, and the ratios T/T_base and l_Y/l_base), plus a Markdown
+table next to it. Trials are independent and deterministic given (scenario, parameters, seed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+__all__ = ["main", "run_protocol", "summarize", "trial_row"]
+
+
+def trial_row(job: tuple[str, str, int, str | None, tuple[str, ...]]) -> dict[str, Any]:
+    """Run one trial ``(scenario, feedback, seed, params, overrides)``; return its metrics."""
+    sid, feedback, seed, params, overrides = job
+    from nrtool.experiments.params import resolve_params
+    from nrtool.experiments.scenarios import get_scenario
+    from nrtool.experiments.trial import FEEDBACKS
+    from nrtool.metrics.trajectory import trial_metrics
+    from nrtool.sim.loop import run_trial
+
+    res = resolve_params(params, overrides)
+    opts: dict[str, Any] = {"config": res.feedback} if feedback != "none" else {}
+    fb = FEEDBACKS.get(feedback)(seed, opts)
+    r = run_trial(get_scenario(sid).trial_spec(), res.loop, fb, seed=seed)
+    m = trial_metrics(r.trajectory, delta_g=res.loop.motion.delta_g)
+    keep = ("S", "N_collisions", "T", "l_Y", "d_G", "reason", "speed_mean")
+    return {"scenario": sid, "feedback": feedback, "seed": seed, "wall_s": r.wall_s,
+            **{k: m[k] for k in keep}}  # fmt: skip
+
+
+def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Aggregate trial rows per (scenario, feedback)."""
+    from nrtool.metrics.stats import wilson_interval
+
+    out: dict[str, Any] = {}
+    keys = sorted({(r["scenario"], r["feedback"]) for r in rows}, key=lambda k: (int(k[0]), k[1]))
+    for sid, fb in keys:
+        rs = [r for r in rows if r["scenario"] == sid and r["feedback"] == fb]
+        n = len(rs)
+        k = sum(int(r["S"]) for r in rs)
+        lo, hi = wilson_interval(k, n)
+        out.setdefault(sid, {})[fb] = {
+            "n": n,
+            "success": k / n,
+            "success_ci95": [lo, hi],
+            "N_collisions": statistics.mean(r["N_collisions"] for r in rs),
+            "T": statistics.mean(r["T"] for r in rs),
+            "l_Y": statistics.mean(r["l_Y"] for r in rs),
+            "d_G": statistics.mean(r["d_G"] for r in rs),
+            "timeouts": sum(r["reason"] == "timeout" for r in rs),
+            "wall_s": statistics.mean(r["wall_s"] for r in rs),
+        }
+    for d in out.values():
+        if "snn" in d and "none" in d:
+            d["T_ratio"] = d["snn"]["T"] / d["none"]["T"]
+            d["l_Y_ratio"] = d["snn"]["l_Y"] / d["none"]["l_Y"]
+    return out
+
+
+def run_protocol(
+    scenarios: Sequence[str],
+    *,
+    trials: int,
+    baseline_trials: int,
+    params: str | None,
+    overrides: tuple[str, ...] = (),
+    workers: int = 2,
+) -> dict[str, Any]:
+    """Run the protocol (module docstring) and return rows, summary and settings."""
+    jobs = [(s, "snn", k, params, overrides) for s in scenarios for k in range(trials)]
+    jobs += [(s, "none", k, params, overrides) for s in scenarios for k in range(baseline_trials)]
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=workers) as ex:
+        rows = list(ex.map(trial_row, jobs))
+    return {
+        "params": params or "default",
+        "overrides": list(overrides),
+        "trials": trials,
+        "baseline_trials": baseline_trials,
+        "workers": workers,
+        "wall_s": time.perf_counter() - t0,
+        "summary": summarize(rows),
+        "rows": rows,
+    }
+
+
+def _ids(text: str) -> list[str]:
+    out: list[str] = []
+    for part in text.split(","):
+        a, _, b = part.partition("-")
+        out.extend(str(i) for i in range(int(a), int(b) + 1)) if b else out.append(a.strip())
+    return out
+
+
+def markdown(doc: dict[str, Any]) -> str:
+    """The per-scenario table of a protocol document."""
+    lines = [
+        f"parameter set `{doc['params']}` {' '.join(doc['overrides'])}; "
+        f"{doc['trials']} SNN trials and {doc['baseline_trials']} baseline trials per scenario",
+        "",
+        "| scenario | S (SNN) | 95 % CI | N_coll | T [s] | l_Y [m] | d_G [m] | timeouts | "
+        "S (base) | N_coll (base) | T/T_base | l_Y/l_base |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for sid, d in doc["summary"].items():
+        s = d.get("snn")
+        b = d.get("none")
+        if s is None:
+            continue
+        base = (
+            f"{100 * b['success']:.0f} % ({b['n']}) | {b['N_collisions']:.2f} | "
+            if b
+            else "- | - | "
+        )
+        lines.append(
+            f"| {sid} | {100 * s['success']:.0f} % ({s['n']}) | "
+            f"{100 * s['success_ci95'][0]:.0f}–{100 * s['success_ci95'][1]:.0f} % | "
+            f"{s['N_collisions']:.2f} | {s['T']:.2f} | {s['l_Y']:.3f} | {s['d_G']:.3f} | "
+            f"{s['timeouts']} | "
+            + base
+            + (f"{d['T_ratio']:.2f} | {d['l_Y_ratio']:.2f} |" if "T_ratio" in d else "- | - |")
+        )  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Command-line entry (module docstring)."""
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--params", default=None)
+    ap.add_argument("--set", action="append", default=[], dest="overrides")
+    ap.add_argument("--scenarios", default="12-16")
+    ap.add_argument("--trials", type=int, default=20)
+    ap.add_argument("--baseline-trials", type=int, default=3)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("-o", "--output", type=Path, required=True)
+    a = ap.parse_args(argv)
+    doc = run_protocol(
+        _ids(a.scenarios), trials=a.trials, baseline_trials=a.baseline_trials,
+        params=a.params, overrides=tuple(a.overrides), workers=a.workers,
+    )  # fmt: skip
+    a.output.parent.mkdir(parents=True, exist_ok=True)
+    tmp = a.output.with_name(f".{a.output.name}.tmp")
+    tmp.write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n")
+    tmp.replace(a.output)
+    md = a.output.with_suffix(".md")
+    md.write_text(markdown(doc))
+    print(markdown(doc))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,133 @@
+"""Named parameter sets of the closed loop and how ``--params`` / ``--set`` are resolved.
+
+A parameter set is a nested mapping with the same keys as ``--set``: the top-level keys
+``method``, ``emulate``, ``snn`` and ``decode`` configure the feedback
+(:class:`nrtool.experiments.feedback.FeedbackConfig`), every other key the loop
+(:class:`nrtool.sim.loop.LoopConfig`, e.g. ``motion.delta_obs``). ``--params`` takes a name from
+:data:`PARAMETER_SETS` or a TOML file with those keys; ``--set`` items are applied on top.
+
+``default`` is the spec's defaults (``algorithms.md`` §11). ``tuned_task1`` is the set tuned on
+the **tuning** scenarios 1–3 only (as the paper did), recorded in ``recipes/tuned_task1.toml``
+(the test suite checks that the file and this table agree). How it was found is in that file's
+comments and in the fidelity report.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+from nrtool.core.config import apply_overrides, build_config, load_toml
+from nrtool.errors import ConfigError
+
+__all__ = ["PARAMETER_SETS", "ResolvedParams", "load_params", "resolve_params"]
+
+#: Named parameter sets (nested, ``--set`` key layout).
+PARAMETER_SETS: dict[str, dict[str, Any]] = {
+    "default": {},
+    "tuned_task1": {
+        "emulate": {"theta": 30.0},
+        "snn": {"erosion": 0},
+        "decode": {"t_act": 0.3, "pf": {"c_delta": 1000.0, "phi_max": 150.0}},
+    },
+}
+
+
+def load_params(spec: str | Path | None) -> dict[str, Any]:
+    """Return the parameter set named ``spec`` or read from a TOML file (None → ``default``).
+
+    Raises:
+        ConfigError: neither a known name nor a readable TOML file.
+    """
+    if spec is None:
+        return {}
+    text = str(spec)
+    if text in PARAMETER_SETS:
+        return copy.deepcopy(PARAMETER_SETS[text])
+    p = Path(text)
+    if p.suffix.lower() == ".toml" or p.exists():
+        return load_toml(p)
+    names = ", ".join(sorted(PARAMETER_SETS))
+    msg = f"--params {text!r}: not a parameter set ({names}) or a TOML file"
+    raise ConfigError(msg)
+
+
+class ResolvedParams:
+    """The loop config and the feedback config mapping of one run.
+
+    Attributes:
+        loop: a :class:`nrtool.sim.loop.LoopConfig`.
+        feedback: a :class:`nrtool.experiments.feedback.FeedbackConfig`.
+        source: the parameter-set name or file (``default`` when none was given).
+    """
+
+    def __init__(self, loop: Any, feedback: Any, source: str) -> None:
+        self.loop = loop
+        self.feedback = feedback
+        self.source = source
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready record of both configs."""
+        return {
+            "params": self.source,
+            "loop": self.loop.model_dump(mode="json"),
+            "feedback": self.feedback.model_dump(mode="json"),
+        }
+
+
+def _split(values: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    from nrtool.experiments.feedback import FEEDBACK_KEYS
+
+    loop = {k: v for k, v in values.items() if k not in FEEDBACK_KEYS}
+    fb = {k: v for k, v in values.items() if k in FEEDBACK_KEYS}
+    return loop, fb
+
+
+def _check_emulator(fb: Any) -> None:
+    """Validate ``emulate.*`` against the method's own config now (fail before any run)."""
+    from nrtool.emulate import EMULATORS
+
+    cls = EMULATORS.get(fb.method.strip().lower())
+    try:
+        build_config(cls.Config, dict(fb.emulate))
+    except ConfigError as err:
+        msg = f"--set emulate ({fb.method}): {err}"
+        raise ConfigError(msg) from None
+
+
+def resolve_params(
+    params: str | Path | None = None,
+    overrides: Iterable[str] = (),
+    *,
+    method: str | None = None,
+) -> ResolvedParams:
+    """Resolve ``--params``, ``--method`` and ``--set`` into validated configs.
+
+    Raises:
+        ConfigError: an unknown key or a bad value; the message starts with ``--set`` or
+            ``--params`` and names the key.
+    """
+    from nrtool.experiments.feedback import FeedbackConfig, split_overrides
+    from nrtool.sim.loop import LoopConfig
+
+    base = load_params(params)
+    loop_base, fb_base = _split(base)
+    loop_ov, fb_ov = split_overrides(list(overrides))
+    if method is not None:
+        fb_base["method"] = method.strip().lower()
+    try:
+        build_config(LoopConfig, loop_base)
+        build_config(FeedbackConfig, fb_base)
+    except ConfigError as err:
+        msg = f"--params {params}: {err}"
+        raise ConfigError(msg) from None
+    try:
+        loop = build_config(LoopConfig, apply_overrides(loop_base, loop_ov))
+        fb = build_config(FeedbackConfig, apply_overrides(fb_base, fb_ov))
+    except ConfigError as err:
+        msg = f"--set {err}"
+        raise ConfigError(msg) from None
+    _check_emulator(fb)
+    return ResolvedParams(loop, fb, str(params) if params is not None else "default")

@@ -1,0 +1,74 @@
+"""Qualitative fidelity facts of the closed loop (the paper's Task 1–4 claims, in miniature).
+
+The full protocol (``python -m nrtool.experiments.fidelity``) is far too long for the test suite;
+these tests check the facts it rests on with a few trials each.
+"""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nrtool.experiments.params import resolve_params
+from nrtool.experiments.replay import replay_recording
+from nrtool.experiments.scenarios import get_scenario
+from nrtool.experiments.trial import FEEDBACKS
+from nrtool.metrics import trial_metrics
+from nrtool.sim.loop import run_trial
+
+pytestmark = pytest.mark.sim
+
+DATASET = Path(__file__).resolve().parents[2] / "datasets" / "synthetic" / "trial_s1_snn"
+
+
+def _trial(sid, feedback, seed=0, params="tuned_task1", overrides=()):
+    res = resolve_params(params, overrides)
+    opts = {"config": res.feedback} if feedback != "none" else {}
+    fb = FEEDBACKS.get(feedback)(seed, opts)
+    r = run_trial(get_scenario(sid).trial_spec(), res.loop, fb, seed=seed)
+    return r.trajectory, trial_metrics(r.trajectory, delta_g=res.loop.motion.delta_g)
+
+
+@pytest.mark.parametrize("sid", ["12", "17", "22", "27"])  # one testing scenario per task
+def test_the_baseline_collides_on_every_task(sid):
+    _, m = _trial(sid, "none")
+    assert m["N_collisions"] >= 1
+    assert m["S"] == 0
+
+
+def test_snn_feedback_pushes_away_from_the_obstacle_and_collides_less():
+    base, mb = _trial("12", "none")
+    tr, m = _trial("12", "snn", seed=0)
+    assert m["reason"] == "goal"
+    assert m["N_collisions"] < mb["N_collisions"]
+    assert m["l_Y"] > mb["l_Y"] + 0.03
+    # deviation from the straight path in the image plane (y, z)
+    dev = np.abs(tr.y[:, 1:] - tr.y[0, 1:]).max()
+    dev_base = np.abs(base.y[:, 1:] - base.y[0, 1:]).max()
+    assert dev > dev_base + 0.05
+    # while φ is applied it points, on balance, from the obstacle to the EE
+    active = np.linalg.norm(tr.phi, axis=1) > 0
+    assert active.mean() > 0.2
+    away = (tr.phi[:, 1:] * (tr.y - tr.obstacle)[:, 1:]).sum(axis=1)
+    assert away[active].mean() > 0
+    assert (away[active] > 0).mean() > 0.55
+    assert np.all(tr.phi[:, 0] == 0)  # T_cam→ee has no depth row
+
+
+def test_the_bundled_trial_replays_to_its_metrics(tmp_path):
+    doc = json.loads((DATASET / "metrics.json").read_text())
+    rep = replay_recording(DATASET / "trajectory.h5", tmp_path / "rep", plot=False)
+    assert rep["metrics"] == doc["metrics"]
+
+
+@pytest.mark.slow
+def test_snn_feedback_avoids_in_some_trials_where_the_baseline_never_does():
+    # scenario 13 (Task 1, Store, buckyball): the baseline always collides, SNN feedback
+    # succeeds in some trials (20 % over 20 trials in the fidelity run)
+    _, mb = _trial("13", "none")
+    assert mb["S"] == 0
+    ms = [_trial("13", "snn", seed=s)[1] for s in range(3)]
+    assert sum(m["S"] for m in ms) >= 1
+    assert np.mean([m["N_collisions"] for m in ms]) < mb["N_collisions"]
+    assert np.mean([m["l_Y"] for m in ms]) > 1.2 * mb["l_Y"]
