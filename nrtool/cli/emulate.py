@@ -32,9 +32,25 @@ def emulate_cmd(
         Path, typer.Option("-o", "--output", help="Output HDF5 events file.", show_default=False)
     ],
     method: Annotated[
-        str,
-        typer.Option("--method", "-m", help=f"Emulation method ({_METHODS}; case-insensitive)."),
-    ] = "m1",
+        str | None,
+        typer.Option(
+            "--method",
+            "-m",
+            help=f"Emulation method ({_METHODS}; case-insensitive). Default: the --config "
+            "file's method, else m1.",
+            show_default=False,
+        ),
+    ] = None,
+    config: Annotated[
+        Path | None,
+        typer.Option(
+            "--config",
+            "-c",
+            help='Recipe TOML with method = "M1" and a [params] table (e.g. '
+            "recipes/emulate_m1_sim.toml); --method, --theta and --set override it.",
+            show_default=False,
+        ),
+    ] = None,
     theta: Annotated[
         float | None,
         typer.Option(
@@ -105,10 +121,14 @@ def emulate_cmd(
 
     M0-M5 give one event per event-image pixel, stamped with the current frame's time; dvs
     interpolates timestamps between frames. Every parameter is stored in the file's attributes.
+    With --config, the method and parameters come from a recipe file; the command line wins.
     """
     from nrtool.core.geometry import parse_size
-    from nrtool.emulate.job import emulate_file
+    from nrtool.emulate.job import emulate_file, load_emulate_recipe, resolve_recipe
     from nrtool.errors import ConfigError
+
+    recipe = load_emulate_recipe(config) if config is not None else None
+    method, params = resolve_recipe(recipe, method)
 
     out_size = None
     if size is not None:
@@ -137,6 +157,7 @@ def emulate_cmd(
             input_path,
             output,
             method=method,
+            params=params,
             overrides=overrides,
             erosion=erosion,
             size=out_size,

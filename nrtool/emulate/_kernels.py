@@ -20,12 +20,20 @@ import numpy as np
 from numba import njit
 
 __all__ = [
+    "blur_diff_pooled",
     "codes_affine",
     "codes_int",
     "codes_table",
+    "diff_affine_pooled",
+    "diff_int_pooled",
+    "diff_table_pooled",
     "dvs_interval",
+    "luma1000",
     "luma_log",
+    "luma_log_pooled",
     "or_pool",
+    "pool_masks",
+    "pydvs_pooled",
     "pydvs_step",
 ]
 
@@ -446,3 +454,429 @@ def dvs_interval(
         shift_out[i] = n_on * on_t - n_off * off_t
         image[i] = on_val if any_on else (off_val if any_off else np.int8(0))
     return out_t[:count], out_i[:count], out_p[:count]
+
+
+# --------------------------------------------------------------------------------------------
+# Fused "emulate + OR-pool" kernels (stage E then stage P without the full-resolution image).
+#
+# Row by row, the per-channel codes of the kernels above are folded into a row accumulator
+# ``acc`` (uint8, one byte per channel value of a row): ``acc[k] |= s[k] & s[k+1] & s[k+2]``
+# for three channels, whose bytes at ``k = 3·c`` are the pixel codes of the all-channels rule
+# (the other bytes mix neighbouring pixels and are never read). OR over the ``fy`` rows of a
+# block, then over the ``fx`` pixels of each output cell, gives bit 0 = "some pixel is ON" and
+# bit 1 = "some pixel is OFF"; ``pm``/``nm`` say which of those bits produce a +1 / −1 label
+# under ``record_off``/``off_as_on`` and the cell is +1 if any positive label, else −1 if any
+# negative one: OR-pooling with ON wins (:func:`or_pool`). With ``fy = fx = 1`` the output is
+# the full-resolution event image itself. Every access is contiguous except the final read of
+# one byte per output cell, so the passes vectorise; nothing of frame size is allocated.
+# --------------------------------------------------------------------------------------------
+
+
+def pool_masks(on_val: np.int8, off_val: np.int8) -> tuple[np.uint8, np.uint8]:
+    """Return ``(pm, nm)``: code bits that give a +1 / −1 label (bit 0 ON, bit 1 OFF)."""
+    pm = (1 if on_val > 0 else 0) | (2 if off_val > 0 else 0)
+    nm = (1 if on_val < 0 else 0) | (2 if off_val < 0 else 0)
+    return np.uint8(pm), np.uint8(nm)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _fold(s: np.ndarray, rw: int, nch: int, acc: np.ndarray) -> None:
+    if nch == 1:
+        for k in range(rw):
+            acc[k] |= s[k]
+    else:
+        for k in range(rw - 2):
+            acc[k] |= s[k] & s[k + 1] & s[k + 2]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _emit(
+    acc: np.ndarray, nch: int, fx: int, pm: np.uint8, nm: np.uint8, out_row: np.ndarray
+) -> None:
+    step = fx * nch
+    if fx == 1:
+        # Full resolution: one code per pixel, a loop without the inner reduction vectorises.
+        for j in range(out_row.size):
+            a = acc[j * nch]
+            pos = (a & pm) != 0
+            neg = (a & nm) != 0
+            out_row[j] = np.int8(pos) - np.int8(neg & ~pos)
+        return
+    for j in range(out_row.size):
+        b = j * step
+        a = acc[b]
+        for v in range(1, fx):
+            a = a | acc[b + v * nch]
+        pos = (a & pm) != 0
+        neg = (a & nm) != 0
+        out_row[j] = np.int8(pos) - np.int8(neg & ~pos)
+
+
+@njit(cache=True, nogil=True)
+def diff_int_pooled(
+    cur: np.ndarray,
+    prev: np.ndarray,
+    w: int,
+    th: np.uint8,
+    nch: int,
+    pm: np.uint8,
+    nm: np.uint8,
+    fy: int,
+    fx: int,
+    out: np.ndarray,
+) -> None:
+    """:func:`codes_int` fused with OR-pooling by ``(fy, fx)``.
+
+    Args:
+        cur: uint8, shape (H·W·nch,), current frame (or its gray/blurred version), flattened.
+        prev: uint8, same shape, previous frame.
+        w: frame width W in pixels.
+        th: integer threshold (``floor(θ)``).
+        nch: 1 or 3 channels.
+        pm: code bits labelled +1 (:func:`pool_masks`).
+        nm: code bits labelled −1.
+        fy: row factor (H = out rows · fy).
+        fx: column factor (W = out cols · fx).
+        out: int8, shape (H / fy, W / fx), written.
+    """
+    rw = w * nch
+    s = np.empty(rw, np.uint8)
+    acc = np.empty(rw, np.uint8)
+    for i in range(out.shape[0]):
+        acc[:] = 0
+        for u in range(fy):
+            base = (i * fy + u) * rw
+            c = cur[base : base + rw]
+            p = prev[base : base + rw]
+            for k in range(rw):
+                x = c[k]
+                y = p[k]
+                up = (x > y) & (np.uint8(x - y) > th)
+                dn = (y > x) & (np.uint8(y - x) > th)
+                s[k] = np.uint8(up) | (np.uint8(dn) << np.uint8(1))
+            _fold(s, rw, nch, acc)
+        _emit(acc, nch, fx, pm, nm, out[i])
+
+
+@njit(cache=True, nogil=True)
+def diff_affine_pooled(
+    cur: np.ndarray,
+    prev: np.ndarray,
+    w: int,
+    a_on: np.float32,
+    b_on: np.float32,
+    a_off: np.float32,
+    b_off: np.float32,
+    nch: int,
+    pm: np.uint8,
+    nm: np.uint8,
+    fy: int,
+    fx: int,
+    out: np.ndarray,
+) -> None:
+    """:func:`codes_affine` fused with OR-pooling (arguments as :func:`diff_int_pooled`)."""
+    rw = w * nch
+    s = np.empty(rw, np.uint8)
+    acc = np.empty(rw, np.uint8)
+    for i in range(out.shape[0]):
+        acc[:] = 0
+        for u in range(fy):
+            base = (i * fy + u) * rw
+            c = cur[base : base + rw]
+            p = prev[base : base + rw]
+            for k in range(rw):
+                x = np.float32(c[k])
+                y = np.float32(p[k])
+                up = x > a_on * y + b_on
+                dn = x < a_off * y + b_off
+                s[k] = np.uint8(up) | (np.uint8(dn) << np.uint8(1))
+            _fold(s, rw, nch, acc)
+        _emit(acc, nch, fx, pm, nm, out[i])
+
+
+@njit(cache=True, nogil=True)
+def diff_table_pooled(
+    cur: np.ndarray,
+    prev: np.ndarray,
+    w: int,
+    on_thr: np.ndarray,
+    off_thr: np.ndarray,
+    nch: int,
+    pm: np.uint8,
+    nm: np.uint8,
+    fy: int,
+    fx: int,
+    out: np.ndarray,
+) -> None:
+    """:func:`codes_table` fused with OR-pooling (arguments as :func:`diff_int_pooled`)."""
+    rw = w * nch
+    s = np.empty(rw, np.uint8)
+    acc = np.empty(rw, np.uint8)
+    for i in range(out.shape[0]):
+        acc[:] = 0
+        for u in range(fy):
+            base = (i * fy + u) * rw
+            for k in range(rw):
+                x = np.int16(cur[base + k])
+                y = prev[base + k]
+                up = x >= on_thr[y]
+                dn = x <= off_thr[y]
+                s[k] = np.uint8(up) | (np.uint8(dn) << np.uint8(1))
+            _fold(s, rw, nch, acc)
+        _emit(acc, nch, fx, pm, nm, out[i])
+
+
+@njit(cache=True, nogil=True)
+def luma1000(frame: np.ndarray, out: np.ndarray) -> None:
+    """Integer luma ``299 R + 587 G + 114 B`` as float32 (exact: < 2^24).
+
+    Args:
+        frame: uint8, shape (n·3,), BGR, flattened.
+        out: float32, shape (n,), written.
+    """
+    w_r, w_g, w_b = np.float32(299.0), np.float32(587.0), np.float32(114.0)
+    for i in range(out.size):
+        y = w_r * np.float32(frame[3 * i + 2]) + w_g * np.float32(frame[3 * i + 1])
+        out[i] = y + w_b * np.float32(frame[3 * i])
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _luma_row(c8: np.ndarray, w: int, out: np.ndarray) -> None:
+    w_r, w_g, w_b = np.float32(299.0), np.float32(587.0), np.float32(114.0)
+    for x in range(w):
+        y = w_r * np.float32(c8[3 * x + 2]) + w_g * np.float32(c8[3 * x + 1])
+        out[x] = y + w_b * np.float32(c8[3 * x])
+
+
+@njit(cache=True, nogil=True)
+def luma_log_pooled(
+    cur: np.ndarray,
+    prev: np.ndarray,
+    y_prev: np.ndarray,
+    w: int,
+    theta: float,
+    eps: float,
+    pm: np.uint8,
+    nm: np.uint8,
+    fy: int,
+    fx: int,
+    y_cur: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """M4 fused with OR-pooling; each frame's luma is computed once and kept in the state.
+
+    Decision (equal to the reference formula ``ln(max(Y_c, ε)) − ln(max(Y_p, ε)) > θ``): with
+    the exact integer lumas ``y = 1000·Y = 299 R + 587 G + 114 B`` (float32, exact below 2^24),
+    clamped at ``1000·ε``, a pixel is ON when ``y_c > y_p · e^θ(1 + 10⁻⁴)``, OFF when
+    ``y_c < y_p · e^−θ(1 − 10⁻⁴)`` and quiet when ``y_p · e^−θ(1 + 10⁻⁴) < y_c < y_p ·
+    e^θ(1 − 10⁻⁴)``. float32 rounding moves these products by < 3·10⁻⁷ relative, and the
+    reference's float64 luma and logarithms differ from the exact ``ln`` of the ratio by
+    < 10⁻¹⁴, so each of these outcomes implies the formula's. Any other pixel (within 10⁻⁴ of
+    a boundary) is decided by the reference's own float64 arithmetic from its BGR values.
+
+    Args:
+        cur: uint8, shape (H·W·3,), BGR, current frame, flattened.
+        prev: uint8, same shape, previous frame (only read for near-boundary pixels).
+        y_prev: float32, shape (H·W,), ``299 R + 587 G + 114 B`` of ``prev``.
+        w: frame width W.
+        theta: threshold in ln units.
+        eps: the log guard ε (< 0.114, so only pure black is clamped).
+        pm: code bits labelled +1 (:func:`pool_masks`).
+        nm: code bits labelled −1.
+        fy: row factor.
+        fx: column factor.
+        y_cur: float32, shape (H·W,), written with the lumas of ``cur``.
+        out: int8, shape (H / fy, W / fx), written.
+    """
+    e = np.exp(theta)
+    c_on = np.float32(e * (1.0 + 1e-4))
+    c_quiet_hi = np.float32(e * (1.0 - 1e-4))
+    c_quiet_lo = np.float32((1.0 + 1e-4) / e)
+    c_off = np.float32((1.0 - 1e-4) / e)
+    e1000 = np.float32(eps * 1000.0)
+    s = np.empty(w, np.uint8)
+    acc = np.empty(w, np.uint8)
+    for i in range(out.shape[0]):
+        acc[:] = 0
+        for u in range(fy):
+            r = i * fy + u
+            c8 = cur[r * w * 3 : (r + 1) * w * 3]
+            yc_row = y_cur[r * w : (r + 1) * w]
+            yp_row = y_prev[r * w : (r + 1) * w]
+            _luma_row(c8, w, yc_row)
+            for x in range(w):
+                yc = max(yc_row[x], e1000)
+                yp = max(yp_row[x], e1000)
+                a = np.uint8(yc > yp * c_on)
+                b = np.uint8(yc < yp * c_off)
+                q = np.uint8(yc > yp * c_quiet_lo) & np.uint8(yc < yp * c_quiet_hi)
+                # Code 3: "too close to call by the ratio" (a, b and q exclude each other).
+                s[x] = a + b + b + np.uint8(3) * (np.uint8(1) ^ (a | b | q))
+            n_near = 0
+            for x in range(w):
+                n_near += s[x] == 3
+            if n_near:
+                p8 = prev[r * w * 3 : (r + 1) * w * 3]
+                for x in range(w):
+                    if s[x] == 3:
+                        d = _log_guarded(_luma64(c8[3 * x : 3 * x + 3]), eps) - _log_guarded(
+                            _luma64(p8[3 * x : 3 * x + 3]), eps
+                        )
+                        s[x] = np.uint8(1) if d > theta else (np.uint8(2) if d < -theta else 0)
+            _fold(s, w, 1, acc)
+        _emit(acc, 1, fx, pm, nm, out[i])
+
+
+@njit(cache=True, nogil=True)
+def pydvs_pooled(
+    gray: np.ndarray,
+    ref: np.ndarray,
+    w: int,
+    theta: int,
+    history_weight: float,
+    pm: np.uint8,
+    nm: np.uint8,
+    fy: int,
+    fx: int,
+    ref_out: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """:func:`pydvs_step` fused with OR-pooling (codes: 1 ON, 2 OFF).
+
+    Args:
+        gray: uint8, shape (H·W,), OpenCV BGR→GRAY of the frame.
+        ref: int16, shape (H·W,), the reference R before the update.
+        w: frame width W.
+        theta: integer threshold (≥ 1).
+        history_weight: h.
+        pm: code bits labelled +1 (:func:`pool_masks`).
+        nm: code bits labelled −1.
+        fy: row factor.
+        fx: column factor.
+        ref_out: int16, shape (H·W,), the updated R written.
+        out: int8, shape (H / fy, W / fx), written.
+    """
+    th = np.int32(theta)
+    exact_h = history_weight == 1.0
+    s = np.empty(w, np.uint8)
+    acc = np.empty(w, np.uint8)
+    for i in range(out.shape[0]):
+        acc[:] = 0
+        for u in range(fy):
+            base = (i * fy + u) * w
+            for x in range(w):
+                r = np.int32(ref[base + x])
+                rh = r if exact_h else np.int32(np.float64(r) * history_weight)
+                delta = np.int32(gray[base + x]) - r
+                a = abs(delta)
+                step = np.int32(0)
+                for j in range(8):
+                    c = th << j
+                    step = c if c <= a else step
+                step = step if a > th else np.int32(0)
+                rh = rh + step if delta > 0 else rh - step
+                rh = min(max(rh, np.int32(0)), np.int32(255))
+                ref_out[base + x] = np.int16(rh)
+                s[x] = np.uint8(delta > th) | (np.uint8(delta < -th) << np.uint8(1))
+            _fold(s, w, 1, acc)
+        _emit(acc, 1, fx, pm, nm, out[i])
+
+
+@njit(cache=True, nogil=True)
+def blur_diff_pooled(
+    cur: np.ndarray,
+    prev_blur: np.ndarray,
+    h: int,
+    w: int,
+    r: int,
+    div_mul: int,
+    div_shift: int,
+    th: np.uint8,
+    pm: np.uint8,
+    nm: np.uint8,
+    fy: int,
+    fx: int,
+    cur_blur: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """M2: normalised box blur of ``cur`` (``cv2.blur`` semantics), M1 rule, OR-pooling, fused.
+
+    The box of side ``k = 2r + 1`` is a running sum: per row, the column sums (uint16,
+    ``k²·255 < 2^16``) gain the entering row and lose the leaving one, rows and columns
+    outside the frame are mirrored without repeating the edge (``BORDER_REFLECT_101``, valid
+    while ``r < H`` and ``r < W``), and the k horizontal neighbours of the same channel are
+    added. The mean is rounded as OpenCV rounds it, ``round(S / k²) = ⌊(S + (k² − 1)/2) / k²⌋``
+    (k² is odd, so there are no ties), computed as ``((S + (k² − 1)/2) · div_mul) >> div_shift``;
+    the caller checks both against ``cv2.blur`` (:class:`nrtool.emulate.frame_diff.BoxBlur`).
+
+    Args:
+        cur: uint8, shape (H·W·3,), BGR, current frame, flattened.
+        prev_blur: uint8, same shape, the blurred previous frame.
+        h: frame height H.
+        w: frame width W.
+        r: box radius (k = 2r + 1).
+        div_mul: magic multiplier of the division by k².
+        div_shift: its shift.
+        th: integer threshold ``floor(θ)``.
+        pm: code bits labelled +1 (:func:`pool_masks`).
+        nm: code bits labelled −1.
+        fy: row factor.
+        fx: column factor.
+        cur_blur: uint8, shape (H·W·3,), written with the blurred current frame.
+        out: int8, shape (H / fy, W / fx), written.
+    """
+    rw = w * 3
+    off = r * 3
+    col = np.zeros((w + 2 * r) * 3, np.uint16)
+    s = np.empty(rw, np.uint8)
+    acc = np.empty(rw, np.uint8)
+    half = np.uint16(((2 * r + 1) * (2 * r + 1)) // 2)
+    mul = np.uint64(div_mul)
+    sh = np.uint64(div_shift)
+    for y in range(h):
+        c = col[off : off + rw]
+        if y == 0:
+            for dy in range(-r, r + 1):
+                b = (-dy if dy < 0 else dy) * rw
+                src = cur[b : b + rw]
+                for k in range(rw):
+                    c[k] = np.uint16(c[k] + np.uint16(src[k]))
+        else:
+            ya = y + r
+            ya = 2 * (h - 1) - ya if ya >= h else ya
+            yr = y - 1 - r
+            yr = -yr if yr < 0 else yr
+            a = cur[ya * rw : ya * rw + rw]
+            b2 = cur[yr * rw : yr * rw + rw]
+            for k in range(rw):
+                c[k] = np.uint16(c[k] + np.uint16(a[k]) - np.uint16(b2[k]))
+        for p in range(1, r + 1):
+            for ch in range(3):
+                col[(r - p) * 3 + ch] = col[(r + p) * 3 + ch]
+                col[(r + w - 1 + p) * 3 + ch] = col[(r + w - 1 - p) * 3 + ch]
+        o = cur_blur[y * rw : y * rw + rw]
+        pv = prev_blur[y * rw : y * rw + rw]
+        if r == 2:
+            # The paper's 5×5 box: taps unrolled (the general loop below gives the same sums).
+            for k in range(rw):
+                sv = np.uint16(col[k] + col[k + 3] + col[k + 6] + col[k + 9] + col[k + 12])
+                # ⌊(S + 12) / 25⌋ with constants, so that LLVM keeps 32-bit lanes.
+                o[k] = np.uint8(((sv + np.uint16(12)) * 5243) >> 17)
+        else:
+            for k in range(rw):
+                sv = col[k]
+                for d in range(1, 2 * r + 1):
+                    sv = np.uint16(sv + col[k + 3 * d])
+                o[k] = np.uint8((np.uint64(sv + half) * mul) >> sh)
+        u = y % fy
+        if u == 0:
+            acc[:] = 0
+        for k in range(rw):
+            x = o[k]
+            yv = pv[k]
+            up = (x > yv) & (np.uint8(x - yv) > th)
+            dn = (yv > x) & (np.uint8(yv - x) > th)
+            s[k] = np.uint8(up) | (np.uint8(dn) << np.uint8(1))
+        _fold(s, rw, 3, acc)
+        if u == fy - 1:
+            _emit(acc, 3, fx, pm, nm, out[y // fy])

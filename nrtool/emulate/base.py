@@ -34,6 +34,8 @@ __all__ = [
     "Emulator",
     "EmulatorConfig",
     "EventEmulator",
+    "PooledEmulator",
+    "check_factors",
     "check_frame",
     "polarity_labels",
 ]
@@ -84,6 +86,19 @@ def check_frame(frame: NDArray[Any], shape: tuple[int, ...] | None = None) -> ND
     return np.ascontiguousarray(f)
 
 
+def check_factors(factors: tuple[int, int], h: int, w: int) -> tuple[int, int]:
+    """Validate OR-pooling factors ``(fy, fx)`` for an H × W frame.
+
+    Raises:
+        EmulationError: a factor below 1 or one that does not divide the frame size.
+    """
+    fy, fx = int(factors[0]), int(factors[1])
+    if fy < 1 or fx < 1 or h % fy or w % fx:
+        msg = f"pooling factors {fy}x{fx} do not divide the {h}x{w} frame"
+        raise EmulationError(msg)
+    return fy, fx
+
+
 @runtime_checkable
 class Emulator(Protocol):
     """An emulation method (see the module docstring)."""
@@ -111,4 +126,21 @@ class EventEmulator(Emulator, Protocol):
         self, frame: NDArray[np.uint8], state: Any, t_us: int
     ) -> tuple[NDArray[np.int8], EventArray, Any]:
         """Return the interval's event image, its events in ``(t_prev, t_us]`` and the new state."""
+        ...
+
+
+@runtime_checkable
+class PooledEmulator(Emulator, Protocol):
+    """An emulator with a fused "emulate + OR-pool" step (M0–M5).
+
+    ``step_pooled(frame, state, (fy, fx), t)`` returns the same image as OR-pooling
+    ``step(frame, state, t)[0]`` by integer factors (``algorithms.md`` §4, ON wins), without
+    materialising the full-resolution image; the pipeline uses it when no erosion runs between
+    the two stages.
+    """
+
+    def step_pooled(
+        self, frame: NDArray[np.uint8], state: Any, factors: tuple[int, int], t_us: int = 0
+    ) -> tuple[NDArray[np.int8], Any]:
+        """Return the int8 (H / fy, W / fx) pooled event image and the new state."""
         ...

@@ -4,9 +4,11 @@ Inputs: 640×480 frames emulated at 640×480 and OR-pooled to 160×120 (the resi
 timing, as the SNN node needs it), and 346×260 (DAVIS346) frames kept at their size. The frames
 are the looming-box stimulus with sensor noise, so every method has events to write.
 
-Both paths run in the same process, single-threaded (``cv2.setNumThreads(1)``; the numba
-kernels are serial), on the same frames; the fast path is warmed up first so that compilation
-(or loading numba's cache) is not measured. The baseline is :mod:`nrtool.emulate.reference`
+The fast path is what :func:`nrtool.emulate.emulate` runs: M0–M5 emulate and OR-pool in one
+fused pass (``step_pooled``); the DVS model steps and then pools. Both paths run in the same
+process, single-threaded (``cv2.setNumThreads(1)``; the numba kernels are serial), on the same
+frames; the fast path is warmed up first so that compilation (or loading numba's cache) is not
+measured. The baseline is :mod:`nrtool.emulate.reference`
 (int16 differences, ``np.log`` on whole frames, boolean masks) plus
 :func:`nrtool.transforms.event_image.resize_event_image`; every event image of both paths is
 compared and the row reports ``equal``. Times are medians over the frames (100 per row; 10 with
@@ -29,7 +31,7 @@ from nrtool.core.events import EventArray
 from nrtool.core.geometry import SensorGeometry
 from nrtool.emulate import reference as ref_impl
 from nrtool.emulate.base import EmulatorConfig
-from nrtool.emulate.pipeline import make_emulator, resize_image
+from nrtool.emulate.pipeline import make_emulator, pooled_factors, resize_image
 from nrtool.synthetic import looming_box
 from nrtool.transforms.event_image import events_to_image, resize_event_image
 
@@ -67,8 +69,15 @@ def _bench_method(
     emu = make_emulator(method, params, np.random.default_rng(0))
     cfg: EmulatorConfig = emu.config
 
-    def post_fast(img: NDArray[np.int8]) -> NDArray[np.int8]:
-        return resize_image(img, out) if out is not None else img
+    # The pipeline's own choice: fused "emulate + OR-pool" where it applies (M0–M5).
+    h, w = frames[0].shape[:2]
+    fused = pooled_factors(emu, (h, w), out or (h, w), 0, "max")
+
+    def fast_step(k: int, st: Any) -> tuple[NDArray[np.int8], Any]:
+        if fused is not None:
+            return emu.step_pooled(frames[k], st, fused, int(t[k]))  # type: ignore[attr-defined,no-any-return]
+        img, st = emu.step(frames[k], st, int(t[k]))
+        return (resize_image(img, out) if out is not None else img), st
 
     def post_base(img: NDArray[np.int8]) -> NDArray[np.int8]:
         return resize_event_image(img, out) if out is not None else img
@@ -76,8 +85,7 @@ def _bench_method(
     # Warm-up on the first frames: numba compilation / cache loading is not measured.
     st = emu.init_state(frames[0], int(t[0]))
     for k in (1, 2):
-        img, st = emu.step(frames[k], st, int(t[k]))
-        post_fast(img)
+        _, st = fast_step(k, st)
 
     fast_imgs: list[NDArray[np.int8]] = []
     fast_t: list[float] = []
@@ -86,8 +94,7 @@ def _bench_method(
     dvs_state0 = state
     for k in range(first, len(frames)):
         t0 = time.perf_counter()
-        img, state = emu.step(frames[k], state, int(t[k]))
-        img = post_fast(img)
+        img, state = fast_step(k, state)
         fast_t.append(time.perf_counter() - t0)
         fast_imgs.append(img)
 

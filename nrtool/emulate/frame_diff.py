@@ -34,9 +34,10 @@ from numpy.typing import NDArray
 from pydantic import Field
 
 from nrtool.emulate import _kernels as kern
-from nrtool.emulate.base import EmulatorConfig, check_frame, polarity_labels
+from nrtool.emulate.base import EmulatorConfig, check_factors, check_frame, polarity_labels
 
 __all__ = [
+    "BoxBlur",
     "DiffState",
     "LinearRule",
     "LogRule",
@@ -77,6 +78,19 @@ class LinearRule:
     ) -> None:
         """Label ``out`` (int8, flat) from flat uint8 ``cur``/``prev`` with ``nch`` channels."""
         kern.codes_int(cur, prev, self.th, nch, on_val, off_val, out)
+
+    def pooled(
+        self,
+        cur: NDArray[np.uint8],
+        prev: NDArray[np.uint8],
+        w: int,
+        nch: int,
+        masks: tuple[np.uint8, np.uint8],
+        factors: tuple[int, int],
+        out: NDArray[np.int8],
+    ) -> None:
+        """OR-pooled labels: ``out`` int8 (H/fy, W/fx) from flat uint8 frames of width ``w``."""
+        kern.diff_int_pooled(cur, prev, w, self.th, nch, *masks, *factors, out)
 
 
 class LogRule:
@@ -142,6 +156,24 @@ class LogRule:
         else:
             kern.codes_table(cur, prev, self.on_thr, self.off_thr, nch, on_val, off_val, out)
 
+    def pooled(
+        self,
+        cur: NDArray[np.uint8],
+        prev: NDArray[np.uint8],
+        w: int,
+        nch: int,
+        masks: tuple[np.uint8, np.uint8],
+        factors: tuple[int, int],
+        out: NDArray[np.int8],
+    ) -> None:
+        """OR-pooled labels: ``out`` int8 (H/fy, W/fx) from flat uint8 frames of width ``w``."""
+        if self.affine:
+            kern.diff_affine_pooled(cur, prev, w, *self.params, nch, *masks, *factors, out)
+        else:
+            kern.diff_table_pooled(
+                cur, prev, w, self.on_thr, self.off_thr, nch, *masks, *factors, out
+            )
+
 
 class DiffState(NamedTuple):
     """State of M0–M4: the prepared previous frame.
@@ -185,6 +217,109 @@ class M0Config(EmulatorConfig):
     log_offset: float = Field(default=10.0, gt=0.0)
 
 
+class BoxBlur:
+    """M2's normalised box blur, ``cv2.blur(frame, (k, k))``, optionally fused with M1.
+
+    :func:`nrtool.emulate._kernels.blur_diff_pooled` computes the blur with running sums and
+    the rule in the same pass. It is used only where it is exact: odd ``k`` ≤ 15 (uint16 sums),
+    a frame larger than the radius (one mirror reflection), and a self-check at construction
+    against ``cv2.blur`` on a frame whose windows take every sum ``0 … 255·k²`` (k = 3, 5) or
+    on random frames (other k) passes. Otherwise ``cv2.blur`` itself runs, then the rule.
+
+    Attributes:
+        k: box side.
+        fused: True when the fused kernel may be used.
+    """
+
+    def __init__(self, k: int) -> None:
+        self.k = int(k)
+        self.r = self.k // 2
+        d = self.k * self.k
+        self.div_mul, self.div_shift = 0, 0
+        self.fused = self.k % 2 == 1 and 3 <= self.k <= 15
+        if self.fused:
+            self.div_mul, self.div_shift = _division_magic(d, 255 * d + d // 2)
+            self.fused = self._self_check()
+
+    def blur(self, frame: NDArray[np.uint8]) -> NDArray[np.uint8]:
+        """``cv2.blur`` (uint8 rounding, BORDER_REFLECT_101)."""
+        return np.asarray(cv2.blur(frame, (self.k, self.k)), dtype=np.uint8)
+
+    def can_fuse(self, h: int, w: int) -> bool:
+        """Whether the fused kernel is exact for an H × W frame."""
+        return self.fused and self.r < h and self.r < w
+
+    def run_fused(
+        self,
+        frame: NDArray[np.uint8],
+        prev_blur: NDArray[np.uint8],
+        th: np.uint8,
+        masks: tuple[np.uint8, np.uint8],
+        factors: tuple[int, int],
+        out: NDArray[np.int8],
+    ) -> NDArray[np.uint8]:
+        """Blur ``frame``, label against ``prev_blur`` into ``out``; return the blurred frame."""
+        h, w = frame.shape[:2]
+        cur_blur = np.empty_like(frame)
+        kern.blur_diff_pooled(
+            frame.reshape(-1),
+            prev_blur.reshape(-1),
+            h,
+            w,
+            self.r,
+            self.div_mul,
+            self.div_shift,
+            th,
+            *masks,
+            *factors,
+            cur_blur.reshape(-1),
+            out,
+        )
+        return cur_blur
+
+    def _self_check(self) -> bool:
+        rng = np.random.default_rng(20240601)
+        frames = [rng.integers(0, 256, (h, w, 3), dtype=np.uint8) for h, w in ((23, 31), (9, 7))]
+        if self.k <= 5:
+            frames.append(_all_sums_frame(self.k))
+        for f in frames:
+            if not self.can_fuse(*f.shape[:2]):
+                continue
+            h, w = f.shape[:2]
+            out = np.empty((h, w), np.int8)
+            got = self.run_fused(f, f, np.uint8(0), (np.uint8(1), np.uint8(2)), (1, 1), out)
+            if not np.array_equal(got, self.blur(f)):
+                return False
+        return True
+
+
+def _division_magic(d: int, x_max: int) -> tuple[int, int]:
+    """Return ``(m, s)`` with ``(x · m) >> s == x // d`` for every ``0 <= x <= x_max``."""
+    x = np.arange(x_max + 1, dtype=np.uint64)
+    for shift in range(8, 40):
+        m = -(-(1 << shift) // d)
+        if np.array_equal((x * np.uint64(m)) >> np.uint64(shift), x // np.uint64(d)):
+            return m, shift
+    msg = f"no division magic for {d}"  # pragma: no cover - exists for every d < 2^16
+    raise RuntimeError(msg)
+
+
+def _all_sums_frame(k: int) -> NDArray[np.uint8]:
+    """A frame of k × k tiles whose centre windows sum to every value 0 … 255·k²."""
+    d = k * k
+    every = np.arange(255 * d + 1)
+    n = -(-len(every) // 3)  # three channels per tile
+    sums = np.concatenate([every, np.zeros(3 * n - len(every), np.int64)]).reshape(n, 3)
+    q, rem = sums // d, sums % d
+    cells = np.arange(d)
+    tiles = q[:, None, :] + (cells[None, :, None] < rem[:, None, :])  # (n, k·k, 3)
+    side = int(np.ceil(np.sqrt(n)))
+    pad = np.zeros((side * side - n, d, 3), np.int64)
+    tiles = np.concatenate([tiles, pad]).reshape(side, side, k, k, 3)
+    frame = tiles.transpose(0, 2, 1, 3, 4).reshape(side * k, side * k, 3)
+    return np.ascontiguousarray(frame, dtype=np.uint8)
+
+
 class _DiffEmulator:
     """Shared driver of the stateless frame-pair methods."""
 
@@ -200,6 +335,7 @@ class _DiffEmulator:
             raise TypeError(msg)
         self.config = cfg
         self.on_val, self.off_val = polarity_labels(cfg)
+        self.masks = kern.pool_masks(self.on_val, self.off_val)
         self.rule = self._make_rule()
 
     def _make_rule(self) -> LinearRule | LogRule:
@@ -218,17 +354,35 @@ class _DiffEmulator:
         self, frame: NDArray[np.uint8], state: DiffState, t_us: int = 0
     ) -> tuple[NDArray[np.int8], DiffState]:
         """Return the event image int8 (H, W) of ``state.prev → frame`` and the new state."""
+        return self.step_pooled(frame, state, (1, 1), t_us)
+
+    def step_pooled(
+        self, frame: NDArray[np.uint8], state: DiffState, factors: tuple[int, int], t_us: int = 0
+    ) -> tuple[NDArray[np.int8], DiffState]:
+        """Return the OR-pooled event image and the new state (see :func:`pooled_factors`).
+
+        Args:
+            frame: BGR uint8 (H, W, 3).
+            state: the previous state.
+            factors: ``(fy, fx)`` dividing H and W; ``(1, 1)`` gives the full image.
+            t_us: the frame time (unused by frame-pair methods).
+
+        Returns:
+            int8 (H / fy, W / fx), equal to ``resize_image(step(frame)[0], …)``; the state.
+        """
         f = check_frame(frame, state.shape)
+        h, w = f.shape[:2]
+        fy, fx = check_factors(factors, h, w)
         cur = self.prepare(f)
-        out = np.empty(f.shape[:2], np.int8)
-        self.rule(
-            cur.reshape(-1),
-            state.prev.reshape(-1),
-            self.nch,
-            self.on_val,
-            self.off_val,
-            out.reshape(-1),
-        )
+        out = np.empty((h // fy, w // fx), np.int8)
+        if fy == fx == 1:
+            # Full resolution: one flat pass over the frame is faster than the row-wise fold.
+            flat = (cur.reshape(-1), state.prev.reshape(-1), self.nch, self.on_val, self.off_val)
+            self.rule(*flat, out.reshape(-1))
+        else:
+            self.rule.pooled(
+                cur.reshape(-1), state.prev.reshape(-1), w, self.nch, self.masks, (fy, fx), out
+            )
         return out, DiffState(cur, state.shape)
 
 
@@ -244,15 +398,36 @@ class M1RgbDiff(_DiffEmulator):
 
 
 class M2BlurDiff(M1RgbDiff):
-    """M2: M1 after a normalised box blur of both frames."""
+    """M2: M1 after a normalised box blur of both frames (fused with the rule where exact)."""
 
     name = "m2"
     Config = M2Config
 
+    def __init__(self, config: EmulatorConfig | None = None, rng: Any = None) -> None:
+        super().__init__(config, rng)
+        k = self.config.blur_size if isinstance(self.config, M2Config) else 5
+        self.box = BoxBlur(k)
+
     def prepare(self, frame: NDArray[np.uint8]) -> NDArray[np.uint8]:
         """Blur with ``cv2.blur`` (uint8 rounding, BORDER_REFLECT_101)."""
-        k = self.config.blur_size if isinstance(self.config, M2Config) else 5
-        return np.asarray(cv2.blur(frame, (k, k)), dtype=np.uint8)
+        return self.box.blur(frame)
+
+    def step_pooled(
+        self, frame: NDArray[np.uint8], state: DiffState, factors: tuple[int, int], t_us: int = 0
+    ) -> tuple[NDArray[np.int8], DiffState]:
+        """As :meth:`_DiffEmulator.step_pooled`; blur and rule in one pass where exact."""
+        f = check_frame(frame, state.shape)
+        h, w = f.shape[:2]
+        if (
+            tuple(factors) == (1, 1)
+            or not self.box.can_fuse(h, w)
+            or not isinstance(self.rule, LinearRule)
+        ):
+            return super().step_pooled(f, state, factors, t_us)
+        fy, fx = check_factors(factors, h, w)
+        out = np.empty((h // fy, w // fx), np.int8)
+        cur = self.box.run_fused(f, state.prev, self.rule.th, self.masks, (fy, fx), out)
+        return out, DiffState(cur, state.shape)
 
 
 class M3LogDiff(_DiffEmulator):

@@ -37,7 +37,15 @@ from nrtool.errors import ConfigError, ReaderError, WriterError
 from nrtool.io.base import Recording
 from nrtool.transforms.event_image import ResizeMode
 
-__all__ = ["EmulationSummary", "emulate_file", "open_frames", "source_digest"]
+__all__ = [
+    "EmulateRecipe",
+    "EmulationSummary",
+    "emulate_file",
+    "load_emulate_recipe",
+    "open_frames",
+    "resolve_recipe",
+    "source_digest",
+]
 
 #: BGR colours of the preview (ON red, OFF blue, as v2e and AirSim draw them).
 ON_BGR = (0, 0, 255)
@@ -82,6 +90,79 @@ class EmulationSummary:
     def events_per_s(self) -> float:
         """Event rate over the recording time (0 when it spans no time)."""
         return self.n_events / self.duration_s if self.duration_s > 0 else 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class EmulateRecipe:
+    """An emulation recipe (``recipes/emulate_*.toml``).
+
+    Attributes:
+        path: the TOML file.
+        method: the method named by its ``method`` key, or None.
+        params: its ``[params]`` table (validated against the method's config when resolved).
+    """
+
+    path: Path
+    method: str | None
+    params: dict[str, Any]
+
+
+#: Top-level keys of an emulation recipe.
+RECIPE_KEYS = ("method", "params")
+
+
+def load_emulate_recipe(path: str | Path) -> EmulateRecipe:
+    """Read an emulation recipe: ``method = "M1"`` and a ``[params]`` table.
+
+    Raises:
+        ConfigError: missing file, invalid TOML, an unknown top-level key, or a value of the
+            wrong type (one line naming the file and the key).
+    """
+    from nrtool.core.config import load_toml
+
+    p = Path(path)
+    data = load_toml(p)
+    for key in data:
+        if key not in RECIPE_KEYS:
+            msg = f"{p}: unknown key {key!r} (an emulation recipe has: {', '.join(RECIPE_KEYS)})"
+            raise ConfigError(msg)
+    method = data.get("method")
+    if method is not None and not isinstance(method, str):
+        msg = f'{p}: method must be a string such as "M1", got {method!r}'
+        raise ConfigError(msg)
+    params = data.get("params", {})
+    if not isinstance(params, dict):
+        msg = f"{p}: params must be a table ([params]), got {type(params).__name__}"
+        raise ConfigError(msg)
+    return EmulateRecipe(p, method, dict(params))
+
+
+def resolve_recipe(
+    recipe: EmulateRecipe | None, method: str | None, default: str = "m1"
+) -> tuple[str, dict[str, Any]]:
+    """The method and params of a run: the command line's method wins over the recipe's.
+
+    The recipe's ``[params]`` are validated here against the chosen method's config, so an
+    unknown or bad key is reported with the file's name (``--set``/``--theta`` are applied on
+    top later and reported as such).
+
+    Raises:
+        ConfigError: a recipe parameter the method does not have, or a bad value.
+        UnknownPluginError: an unknown method name.
+    """
+    from nrtool.core.config import build_config
+    from nrtool.emulate import EMULATORS
+
+    if recipe is None:
+        return (method or default).strip().lower(), {}
+    key = (method or recipe.method or default).strip().lower()
+    cls = EMULATORS.get(key)
+    try:
+        build_config(cls.Config, recipe.params, where="params")
+    except ConfigError as err:
+        msg = f"{recipe.path}: {err} (method {cls.name})"
+        raise ConfigError(msg) from None
+    return key, recipe.params
 
 
 def source_digest(path: Path) -> str:

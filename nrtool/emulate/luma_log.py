@@ -13,17 +13,16 @@ takes logarithms near the decision boundary, which gives the same decisions as t
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 from pydantic import Field
 
 from nrtool.emulate import _kernels as kern
-from nrtool.emulate.base import EmulatorConfig, check_frame, polarity_labels
-from nrtool.emulate.frame_diff import DiffState
+from nrtool.emulate.base import EmulatorConfig, check_factors, check_frame, polarity_labels
 
-__all__ = ["M4Config", "M4LumaLog"]
+__all__ = ["LumaState", "M4Config", "M4LumaLog"]
 
 
 class M4Config(EmulatorConfig):
@@ -31,6 +30,20 @@ class M4Config(EmulatorConfig):
 
     theta: float = Field(default=0.25, ge=0.0)
     eps: float = Field(default=1e-6, gt=0.0)
+
+
+class LumaState(NamedTuple):
+    """M4 state.
+
+    Attributes:
+        prev: uint8, shape (H, W, 3), the previous BGR frame (read only near the boundary).
+        luma: float32, shape (H·W,), its integer lumas ``299 R + 587 G + 114 B``.
+        shape: the frame shape (H, W, 3).
+    """
+
+    prev: NDArray[np.uint8]
+    luma: NDArray[np.float32]
+    shape: tuple[int, ...]
 
 
 class M4LumaLog:
@@ -43,26 +56,41 @@ class M4LumaLog:
     def __init__(self, config: M4Config | None = None, rng: Any = None) -> None:
         self.config = M4Config() if config is None else config
         self.on_val, self.off_val = polarity_labels(self.config)
+        self.masks = kern.pool_masks(self.on_val, self.off_val)
 
-    def init_state(self, first_frame: NDArray[np.uint8], t_us: int = 0) -> DiffState:
-        """Return the state holding the first frame."""
+    def init_state(self, first_frame: NDArray[np.uint8], t_us: int = 0) -> LumaState:
+        """Return the state holding the first frame and its luma."""
         f = check_frame(first_frame)
-        return DiffState(f, f.shape)
+        luma = np.empty(f.shape[0] * f.shape[1], np.float32)
+        kern.luma1000(f.reshape(-1), luma)
+        return LumaState(f, luma, f.shape)
 
     def step(
-        self, frame: NDArray[np.uint8], state: DiffState, t_us: int = 0
-    ) -> tuple[NDArray[np.int8], DiffState]:
+        self, frame: NDArray[np.uint8], state: LumaState, t_us: int = 0
+    ) -> tuple[NDArray[np.int8], LumaState]:
         """Return the event image int8 (H, W) of ``state.prev → frame`` and the new state."""
+        return self.step_pooled(frame, state, (1, 1), t_us)
+
+    def step_pooled(
+        self, frame: NDArray[np.uint8], state: LumaState, factors: tuple[int, int], t_us: int = 0
+    ) -> tuple[NDArray[np.int8], LumaState]:
+        """Return the event image OR-pooled by ``factors = (fy, fx)`` and the new state."""
         f = check_frame(frame, state.shape)
         h, w = f.shape[:2]
-        out = np.empty((h, w), np.int8)
-        kern.luma_log(
-            f.reshape(h * w, 3),
-            state.prev.reshape(h * w, 3),
+        fy, fx = check_factors(factors, h, w)
+        out = np.empty((h // fy, w // fx), np.int8)
+        luma = np.empty(h * w, np.float32)
+        kern.luma_log_pooled(
+            f.reshape(-1),
+            state.prev.reshape(-1),
+            state.luma,
+            w,
             float(self.config.theta),
             float(self.config.eps),
-            self.on_val,
-            self.off_val,
-            out.reshape(-1),
+            *self.masks,
+            fy,
+            fx,
+            luma,
+            out,
         )
-        return out, DiffState(f, state.shape)
+        return out, LumaState(f, luma, state.shape)

@@ -8,7 +8,9 @@ non-zero pixel of the image becomes one event stamped with the **current** frame
 events of pixels that survive the erosion of that interval's image, and resizing maps each event
 to the output cell containing it (exact OR-pooling for integer factors).
 
-Memory is bounded by one input chunk: state is carried from chunk to chunk.
+Memory is bounded by one input chunk: state is carried from chunk to chunk. When no erosion
+runs and the output size divides the input size, M0–M5 emulate and OR-pool in one fused pass
+(:func:`pooled_factors`), which gives the same images without the full-resolution one.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from nrtool.core.config import build_config
 from nrtool.core.events import EventArray
 from nrtool.core.frames import EventImageStack, FrameStream
 from nrtool.core.geometry import SensorGeometry
-from nrtool.emulate.base import Emulator, EmulatorConfig, EventEmulator
+from nrtool.emulate.base import Emulator, EmulatorConfig, EventEmulator, PooledEmulator
 from nrtool.errors import ConfigError, EmulationError
 from nrtool.transforms.event_image import RESIZE_MODES, ResizeMode
 
@@ -36,6 +38,7 @@ __all__ = [
     "emulate_events",
     "images_to_events",
     "make_emulator",
+    "pooled_factors",
     "resize_image",
 ]
 
@@ -149,6 +152,29 @@ def check_options(erosion: int, size: SensorGeometry | None, resize_mode: str) -
         raise ConfigError(msg)
 
 
+def pooled_factors(
+    emu: Emulator,
+    in_hw: tuple[int, ...],
+    out_hw: tuple[int, int],
+    erosion: int,
+    resize_mode: str,
+) -> tuple[int, int] | None:
+    """The ``(fy, fx)`` of the fused "emulate + OR-pool" step, or None when it does not apply.
+
+    It applies to emulators with ``step_pooled`` (M0–M5) when no erosion runs between emulation
+    and resizing (``s_BE <= 1``), the resize rule is OR-pooling (``"max"``) and the output size
+    divides the input size; ``(1, 1)`` when the sizes are equal. Otherwise the full-resolution
+    image is made, eroded and resized (:func:`resize_image`); both give identical images.
+    """
+    if erosion > 1 or resize_mode != "max" or not isinstance(emu, PooledEmulator):
+        return None
+    h, w = int(in_hw[0]), int(in_hw[1])
+    oh, ow = int(out_hw[0]), int(out_hw[1])
+    if oh < 1 or ow < 1 or h % oh or w % ow:
+        return None
+    return h // oh, w // ow
+
+
 def _post(
     image: NDArray[np.int8], erosion: int, out_hw: tuple[int, int], mode: ResizeMode
 ) -> NDArray[np.int8]:
@@ -211,6 +237,7 @@ def emulate_chunks(
     direct = emu if isinstance(emu, EventEmulator) else None
     state: Any = None
     out: SensorGeometry | None = size
+    fused: tuple[int, int] | None = None
     last_t: int | None = None
     for chunk in chunks:
         bgr = chunk.to_bgr()
@@ -228,15 +255,20 @@ def emulate_chunks(
                 state = emu.init_state(frame, t)
                 geo = SensorGeometry(int(frame.shape[1]), int(frame.shape[0]))
                 out = size or geo
+                fused = pooled_factors(emu, frame.shape[:2], out.shape, erosion, resize_mode)
                 if not emu.emits_first:
                     continue
             target = out if out is not None else SensorGeometry(frame.shape[1], frame.shape[0])
             if direct is not None:
                 image, ev, state = direct.step_events(frame, state, t)
                 evs.append(_map_events(ev, image, erosion, target))
+                image = _post(image, erosion, target.shape, resize_mode)
+            elif fused is not None:
+                image, state = emu.step_pooled(frame, state, fused, t)  # type: ignore[attr-defined]
             else:
                 image, state = emu.step(frame, state, t)
-            imgs.append(_post(image, erosion, target.shape, resize_mode))
+                image = _post(image, erosion, target.shape, resize_mode)
+            imgs.append(image)
             ts.append(t)
         if out is None:
             continue

@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 from pydantic import Field
 
 from nrtool.emulate import _kernels as kern
-from nrtool.emulate.base import EmulatorConfig, check_frame, polarity_labels
+from nrtool.emulate.base import EmulatorConfig, check_factors, check_frame, polarity_labels
 from nrtool.errors import EmulationError
 
 __all__ = ["M5Config", "M5PyDvs", "PyDvsState"]
@@ -90,6 +90,7 @@ class M5PyDvs:
             )
             raise EmulationError(msg)
         self.on_val, self.off_val = polarity_labels(self.config)
+        self.masks = kern.pool_masks(self.on_val, self.off_val)
 
     @staticmethod
     def gray(frame: NDArray[np.uint8]) -> NDArray[np.uint8]:
@@ -109,21 +110,47 @@ class M5PyDvs:
         self, frame: NDArray[np.uint8], state: PyDvsState, t_us: int = 0
     ) -> tuple[NDArray[np.int8], PyDvsState]:
         """Update R with ``frame``; return the spikes as int8 (H, W) and the new state."""
+        return self.step_pooled(frame, state, (1, 1), t_us)
+
+    def step_pooled(
+        self, frame: NDArray[np.uint8], state: PyDvsState, factors: tuple[int, int], t_us: int = 0
+    ) -> tuple[NDArray[np.int8], PyDvsState]:
+        """As :meth:`step`, with the spikes OR-pooled by ``factors = (fy, fx)``."""
         f = check_frame(frame, state.shape)
         g = self.gray(f)
         h, w = g.shape
-        out = np.empty((h, w), np.int8)
+        fy, fx = check_factors(factors, h, w)
+        out = np.empty((h // fy, w // fx), np.int8)
         ref = np.empty((h, w), np.int16)
-        kern.pydvs_step(
+        if fy == fx == 1:
+            kern.pydvs_step(
+                g.reshape(-1),
+                state.ref.reshape(-1),
+                self.theta,
+                float(self.config.history_weight),
+                self.on_val,
+                self.off_val,
+                out.reshape(-1),
+                ref.reshape(-1),
+            )
+            if state.frames_seen < self.config.m5_warmup_frames:
+                out[:] = 0
+            return out, PyDvsState(ref, state.frames_seen + 1, state.shape)
+        if state.frames_seen < self.config.m5_warmup_frames:
+            # Blanked image: the reference still moves; no label can survive.
+            masks = (np.uint8(0), np.uint8(0))
+        else:
+            masks = self.masks
+        kern.pydvs_pooled(
             g.reshape(-1),
             state.ref.reshape(-1),
+            w,
             self.theta,
             float(self.config.history_weight),
-            self.on_val,
-            self.off_val,
-            out.reshape(-1),
+            *masks,
+            fy,
+            fx,
             ref.reshape(-1),
+            out,
         )
-        if state.frames_seen < self.config.m5_warmup_frames:
-            out[:] = 0
         return out, PyDvsState(ref, state.frames_seen + 1, state.shape)

@@ -271,3 +271,85 @@ def test_help_mentions_erosion_default(capsys: pytest.CaptureFixture[str]) -> No
     assert code == 0
     assert "--erosion" in out
     assert "Default 0" in out
+
+
+# ---------------------------------------------------------------------------- --config
+RECIPES = Path(__file__).resolve().parents[2] / "recipes"
+
+
+def _params(path: Path) -> tuple[str, dict[str, object]]:
+    with h5py.File(path, "r") as h5:
+        return str(h5.attrs["method"]), json.loads(h5.attrs["params_json"])
+
+
+@pytest.mark.parametrize(
+    ("recipe", "theta"), [("emulate_m1_sim.toml", 28.0), ("emulate_m1_real.toml", 45.0)]
+)
+def test_config_recipes_set_method_and_params(
+    clip: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], recipe: str, theta: float
+) -> None:
+    out = tmp_path / "e.h5"
+    code, _, err = run(
+        ["emulate", str(clip), "-o", str(out), "--config", str(RECIPES / recipe), "-q"], capsys
+    )
+    assert code == 0, err
+    method, params = _params(out)
+    assert (method, params["theta"]) == ("m1", theta)
+
+
+def test_config_command_line_overrides_file(
+    clip: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cfg = tmp_path / "m4.toml"
+    cfg.write_text('method = "M4"\n[params]\ntheta = 0.3\neps = 1e-5\n')
+    out = tmp_path / "a.h5"
+    assert run(["emulate", str(clip), "-o", str(out), "-c", str(cfg), "-q"], capsys)[0] == 0
+    assert _params(out)[0] == "m4"
+    assert (_params(out)[1]["theta"], _params(out)[1]["eps"]) == (0.3, 1e-5)
+    out2 = tmp_path / "b.h5"
+    argv = ["emulate", str(clip), "-o", str(out2), "-c", str(cfg), "--theta", "0.5"]
+    assert run([*argv, "--set", "eps=1e-4", "-q"], capsys)[0] == 0
+    assert (_params(out2)[1]["theta"], _params(out2)[1]["eps"]) == (0.5, 1e-4)
+    # --method wins; the file's params are then checked against that method: eps is M4's only.
+    argv = ["emulate", str(clip), "-o", str(tmp_path / "c.h5"), "-c", str(cfg), "-m", "m1"]
+    code, _, err = run(argv, capsys)
+    assert code == 1
+    assert "eps" in err
+    assert str(cfg) in err
+    assert len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ('method = "M1"\nthetta = 3\n', "'thetta'"),
+        ('method = "M1"\n[params]\nthetta = 3\n', "params.thetta: unknown key"),
+        ('method = "M1"\n[params]\ntheta = -3\n', "params.theta"),
+        ('method = "M9"\n', "m9"),
+        ("method = 1\n", "method must be a string"),
+        ('method = "M1"\nparams = 3\n', "params must be a table"),
+        ("method = \n", "invalid TOML"),
+    ],
+)
+def test_config_errors_exit_1_one_line(
+    clip: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, message: str
+) -> None:
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(text)
+    out = tmp_path / "x.h5"
+    code, _, err = run(["emulate", str(clip), "-o", str(out), "--config", str(cfg)], capsys)
+    assert code == 1
+    assert message in err
+    assert err.startswith("error:")
+    assert len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_config_missing_file_exit_1(
+    clip: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cfg = str(tmp_path / "no.toml")
+    argv = ["emulate", str(clip), "-o", str(tmp_path / "x.h5"), "--config", cfg]
+    code, _, err = run(argv, capsys)
+    assert code == 1
+    assert "no.toml" in err
