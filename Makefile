@@ -26,7 +26,7 @@ test: $(STAMP)  ## the fast suite (everything not marked slow); about 10 minutes
 	$(PY) -m pytest -q -m "not slow and not gpu" -n 2 --dist loadfile
 
 test-slow: $(STAMP)  ## the slow tests only
-	$(PY) -m pytest -q -m "slow and not gpu"
+	$(PY) -m pytest -q -m "slow and not gpu" -n 2 --dist loadfile
 
 test-all: $(STAMP)
 	$(PY) -m pytest -q -m "not gpu"
