@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from nrtool.core._arrays import readonly
 from nrtool.core.geometry import SensorGeometry
 
 __all__ = ["EVENT_DTYPE", "EventArray"]
@@ -31,12 +32,8 @@ def _column(values: ArrayLike, dtype: type[np.generic], name: str) -> NDArray[An
     if arr.dtype != dtype:
         msg = f"EventArray.{name} must be {np.dtype(dtype).name}, got {arr.dtype.name}"
         raise TypeError(msg)
-    if arr.flags.writeable:
-        # Own a read-only view; a view keeps zero-copy windows cheap while the caller's array
-        # stays writable for the caller (we never mutate it).
-        arr = arr.view()
-        arr.flags.writeable = False
-    return arr
+    # a read-only view keeps zero-copy windows cheap; the caller's array stays writable
+    return readonly(arr)
 
 
 @dataclass(frozen=True, slots=True)

@@ -14,18 +14,12 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from nrtool.core._arrays import readonly
 from nrtool.core.geometry import SensorGeometry
 
 __all__ = ["ColorOrder", "EventImageStack", "FrameStream"]
 
 ColorOrder = Literal["bgr", "rgb", "gray"]
-
-
-def _readonly(arr: NDArray[Any]) -> NDArray[Any]:
-    if arr.flags.writeable:
-        arr = arr.view()
-        arr.flags.writeable = False
-    return arr
 
 
 def _check_times(t: NDArray[Any], n: int, owner: str) -> NDArray[np.int64]:
@@ -36,7 +30,7 @@ def _check_times(t: NDArray[Any], n: int, owner: str) -> NDArray[np.int64]:
     if n > 1 and bool(np.any(t[1:] < t[:-1])):
         msg = f"{owner}.t must be non-decreasing"
         raise ValueError(msg)
-    return _readonly(t)
+    return readonly(t)
 
 
 @dataclass(frozen=True, slots=True)
@@ -69,7 +63,7 @@ class FrameStream:
         else:
             msg = f"FrameStream.color must be 'bgr', 'rgb' or 'gray', got {self.color!r}"
             raise ValueError(msg)
-        object.__setattr__(self, "frames", _readonly(f))
+        object.__setattr__(self, "frames", readonly(f))
         object.__setattr__(self, "t", _check_times(self.t, f.shape[0], "FrameStream"))
 
     def __len__(self) -> int:
@@ -131,7 +125,7 @@ class EventImageStack:
         if im.dtype != np.int8 or im.ndim != 3:
             msg = f"EventImageStack.images must be int8 (n, H, W), got {im.dtype.name} {im.shape}"
             raise ValueError(msg)
-        object.__setattr__(self, "images", _readonly(im))
+        object.__setattr__(self, "images", readonly(im))
         object.__setattr__(self, "t", _check_times(self.t, im.shape[0], "EventImageStack"))
 
     def __len__(self) -> int:

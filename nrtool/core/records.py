@@ -14,15 +14,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from nrtool.core._arrays import readonly
+
 __all__ = ["SpikeRecord"]
-
-
-def _ro(arr: NDArray[Any]) -> NDArray[Any]:
-    arr = np.asarray(arr)
-    if arr.flags.writeable:
-        arr = arr.view()
-        arr.flags.writeable = False
-    return arr
 
 
 @dataclass(frozen=True, slots=True)
@@ -73,14 +67,14 @@ class SpikeRecord:
                 f"({len(self.layer_names)}), got shape {counts.shape}"
             )
             raise ValueError(msg)
-        object.__setattr__(self, "output", _ro(out))
-        object.__setattr__(self, "layer_counts", _ro(counts))
+        object.__setattr__(self, "output", readonly(out))
+        object.__setattr__(self, "layer_counts", readonly(counts))
         if self.rasters is not None:
-            object.__setattr__(self, "rasters", tuple(_ro(r) for r in self.rasters))
+            object.__setattr__(self, "rasters", tuple(readonly(r) for r in self.rasters))
         if self.v is not None:
-            object.__setattr__(self, "v", tuple(_ro(x) for x in self.v))
+            object.__setattr__(self, "v", tuple(readonly(x) for x in self.v))
         if self.input_image is not None:
-            object.__setattr__(self, "input_image", _ro(self.input_image))
+            object.__setattr__(self, "input_image", readonly(self.input_image))
 
     @property
     def n_steps(self) -> int:

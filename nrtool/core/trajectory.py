@@ -20,6 +20,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from nrtool.core._arrays import readonly
+
 __all__ = ["TRAJECTORY_FIELDS", "Trajectory"]
 
 # name → (dtype, trailing shape: "3", "k" (overlap pairs), "j" (joints), "" scalar per sample)
@@ -35,14 +37,6 @@ TRAJECTORY_FIELDS: dict[str, tuple[type[np.generic], str]] = {
     "q": (np.float64, "j"),
     "obstacle": (np.float64, "3"),
 }
-
-
-def _ro(a: NDArray[Any]) -> NDArray[Any]:
-    a = np.ascontiguousarray(a)
-    if a.flags.writeable:
-        a = a.view()
-        a.flags.writeable = False
-    return a
 
 
 @dataclass(frozen=True, slots=True)
@@ -106,7 +100,7 @@ class Trajectory:
             if a.shape != want:
                 msg = f"Trajectory.{name} must have shape {want}, got {a.shape}"
                 raise ValueError(msg)
-            object.__setattr__(self, name, _ro(a))
+            object.__setattr__(self, name, readonly(a, contiguous=True))
         if n > 1 and bool(np.any(np.diff(self.t) <= 0)):
             msg = "Trajectory.t must be strictly increasing"
             raise ValueError(msg)
@@ -115,7 +109,7 @@ class Trajectory:
             if v.shape != (3,):
                 msg = f"Trajectory.{name} must have 3 elements, got {v.shape}"
                 raise ValueError(msg)
-            object.__setattr__(self, name, _ro(v))
+            object.__setattr__(self, name, readonly(v, contiguous=True))
         if len(self.pair_names) != self.overlap.shape[1]:
             msg = (
                 f"Trajectory.pair_names has {len(self.pair_names)} names for "
