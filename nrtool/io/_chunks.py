@@ -26,9 +26,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from nrtool.core.events import EventArray
+from nrtool.core.frames import ColorOrder, FrameStream
 from nrtool.core.geometry import SensorGeometry
 
-__all__ = ["EventChunker", "ReaderWarning", "StreamStats", "warn_reader"]
+__all__ = ["EventChunker", "FrameBatcher", "ReaderWarning", "StreamStats", "warn_reader"]
 
 
 class ReaderWarning(UserWarning):
@@ -38,6 +39,41 @@ class ReaderWarning(UserWarning):
 def warn_reader(message: str) -> None:
     """Emit a :class:`ReaderWarning` attributed to the caller of the reader."""
     warnings.warn(message, ReaderWarning, stacklevel=3)
+
+
+class FrameBatcher:
+    """Group frames decoded one at a time into :class:`FrameStream` blocks.
+
+    A block holds at most ``chunk_size`` frames of one shape and colour order; a change of either
+    starts a new block. Use ``yield from batcher.push(...)`` per frame and ``yield from
+    batcher.finish()`` at the end.
+    """
+
+    def __init__(self, chunk_size: int) -> None:
+        self.chunk_size = max(1, int(chunk_size))
+        self._frames: list[NDArray[np.uint8]] = []
+        self._times: list[int] = []
+        self._color: ColorOrder = "gray"
+
+    def _flush(self) -> FrameStream:
+        block = FrameStream(np.stack(self._frames), np.asarray(self._times, np.int64), self._color)
+        self._frames, self._times = [], []
+        return block
+
+    def push(self, img: NDArray[np.uint8], t_us: int, color: ColorOrder) -> Iterator[FrameStream]:
+        """Add one frame (uint8 (H, W) gray or (H, W, 3)) stamped ``t_us``."""
+        if self._frames and (color != self._color or self._frames[0].shape != img.shape):
+            yield self._flush()
+        self._color = color
+        self._frames.append(np.ascontiguousarray(img))
+        self._times.append(int(t_us))
+        if len(self._frames) >= self.chunk_size:
+            yield self._flush()
+
+    def finish(self) -> Iterator[FrameStream]:
+        """Yield the last, partial block."""
+        if self._frames:
+            yield self._flush()
 
 
 class EventChunker:

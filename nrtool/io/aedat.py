@@ -51,7 +51,7 @@ from nrtool.core.events import EventArray
 from nrtool.core.frames import ColorOrder, FrameStream
 from nrtool.core.geometry import SensorGeometry
 from nrtool.errors import ReaderError, WriterError
-from nrtool.io._chunks import EventChunker, warn_reader
+from nrtool.io._chunks import EventChunker, FrameBatcher, warn_reader
 from nrtool.io.base import EventWriter, Recording, StreamInfo, StreamKind
 from nrtool.io.messages import decode_aedat4_events
 
@@ -539,15 +539,12 @@ class Aedat2Recording(Recording):
         self, info: StreamInfo, start_us: int | None, stop_us: int | None, chunk_size: int
     ) -> Iterator[FrameStream]:
         aps = _ApsAssembler(self.sensor, build=True)
-        pending: list[tuple[NDArray[np.uint8], int]] = []
+        batch = FrameBatcher(chunk_size)
 
         def take(frs: list[tuple[NDArray[np.uint8], int]]) -> Iterator[FrameStream]:
             for img, ts in frs:
                 if (start_us is None or ts >= start_us) and (stop_us is None or ts < stop_us):
-                    pending.append((img, ts))
-                if len(pending) >= chunk_size:
-                    yield _frames_block(pending, "gray")
-                    pending.clear()
+                    yield from batch.push(img, ts, "gray")
 
         for a, t, _ in self._blocks():
             m = self._classify(a).get("aps")
@@ -557,8 +554,7 @@ class Aedat2Recording(Recording):
             x, y, _ = self._xyp(am)
             yield from take(aps.push(x, y, (am >> 10) & 3, am & 0x3FF, t[m]))
         yield from take(aps.flush())
-        if pending:
-            yield _frames_block(pending, "gray")
+        yield from batch.finish()
 
     def read_imu(self) -> tuple[NDArray[np.int64], NDArray[np.int16]]:
         """Return the complete IMU samples as raw values.
@@ -615,12 +611,6 @@ def _complete_imu(types: NDArray[np.int64]) -> tuple[int, NDArray[np.int64]]:
     if len(starts):
         return len(starts), types[int(starts[-1]) + 7 :]
     return 0, types[max(0, len(types) - 6) :]
-
-
-def _frames_block(frames: list[tuple[NDArray[np.uint8], int]], color: ColorOrder) -> FrameStream:
-    return FrameStream(
-        np.stack([f for f, _ in frames]), np.asarray([t for _, t in frames], np.int64), color
-    )
 
 
 def write_aedat2(
@@ -950,8 +940,7 @@ class Aedat3Recording(Recording):
         self, info: StreamInfo, start_us: int | None, stop_us: int | None, chunk_size: int
     ) -> Iterator[FrameStream]:
         src = self._source_of(info)
-        pending: list[tuple[NDArray[np.uint8], int]] = []
-        color: ColorOrder = "gray"
+        batch = FrameBatcher(chunk_size)
         with self.path.open("rb") as fh:
             for pk in self._packets:
                 if pk.type != _A3_FRAME or pk.source != src or pk.number == 0:
@@ -976,16 +965,8 @@ class Aedat3Recording(Recording):
                     px = (r[36 : 36 + 2 * npx].view("<u2") >> 8).astype(np.uint8)
                     c: ColorOrder = "gray" if chans == 1 else "rgb"
                     img = px.reshape(ly, lx) if chans == 1 else px.reshape(ly, lx, chans)[..., :3]
-                    if pending and (c != color or pending[0][0].shape != img.shape):
-                        yield _frames_block(pending, color)
-                        pending = []
-                    color = c
-                    pending.append((np.ascontiguousarray(img), t))
-                    if len(pending) >= chunk_size:
-                        yield _frames_block(pending, color)
-                        pending = []
-        if pending:
-            yield _frames_block(pending, color)
+                    yield from batch.push(img, t, c)
+        yield from batch.finish()
 
 
 # ================================================================== AEDAT 4.0: FlatBuffers
@@ -1488,8 +1469,7 @@ class Aedat4Recording(Recording):
     def _iter_frames(
         self, info: StreamInfo, start_us: int | None, stop_us: int | None, chunk_size: int
     ) -> Iterator[FrameStream]:
-        pending: list[tuple[NDArray[np.uint8], int]] = []
-        color: ColorOrder = "gray"
+        batch = FrameBatcher(chunk_size)
         for pk in self._stream_packets(info, start_us, stop_us):
             dec = self._decode(pk)
             if dec is None:
@@ -1515,16 +1495,8 @@ class Aedat4Recording(Recording):
             px = np.frombuffer(fb.buf, np.uint8, count=n, offset=start)
             c: ColorOrder = "gray" if chans == 1 else "bgr"
             img = px.reshape(h, w) if chans == 1 else px.reshape(h, w, chans)[..., :3]
-            if pending and (c != color or pending[0][0].shape != img.shape):
-                yield _frames_block(pending, color)
-                pending = []
-            color = c
-            pending.append((np.ascontiguousarray(img), t))
-            if len(pending) >= chunk_size:
-                yield _frames_block(pending, color)
-                pending = []
-        if pending:
-            yield _frames_block(pending, color)
+            yield from batch.push(img, t, c)
+        yield from batch.finish()
 
     def _read_structs(self, kind: str, dtype: np.dtype[Any]) -> NDArray[Any]:
         info = next((s for s in self.streams if s.kind == kind), None)
@@ -1894,8 +1866,7 @@ class Aedat4DvRecording(Recording):
         self, info: StreamInfo, start_us: int | None, stop_us: int | None, chunk_size: int
     ) -> Iterator[FrameStream]:
         rec = self._open()
-        pending: list[tuple[NDArray[np.uint8], int]] = []
-        color: ColorOrder = "gray"
+        batch = FrameBatcher(chunk_size)
         for fr in iter(rec.getNextFrame, None):
             t = int(fr.timestamp)
             if (start_us is not None and t < start_us) or (stop_us is not None and t >= stop_us):
@@ -1903,13 +1874,5 @@ class Aedat4DvRecording(Recording):
             img = np.asarray(fr.image)
             c: ColorOrder = "gray" if img.ndim == 2 else "bgr"
             img = img if img.ndim == 2 else img[..., :3]
-            if pending and (c != color or pending[0][0].shape != img.shape):
-                yield _frames_block(pending, color)
-                pending = []
-            color = c
-            pending.append((np.ascontiguousarray(img), t))
-            if len(pending) >= chunk_size:
-                yield _frames_block(pending, color)
-                pending = []
-        if pending:
-            yield _frames_block(pending, color)
+            yield from batch.push(img, t, c)
+        yield from batch.finish()

@@ -42,7 +42,7 @@ from nrtool.core.events import EventArray
 from nrtool.core.frames import ColorOrder, FrameStream
 from nrtool.core.geometry import SensorGeometry
 from nrtool.errors import ReaderError
-from nrtool.io._chunks import EventChunker, warn_reader
+from nrtool.io._chunks import EventChunker, FrameBatcher, warn_reader
 from nrtool.io.base import Recording, StreamInfo
 
 __all__ = [
@@ -1246,9 +1246,7 @@ class MessageRecording(Recording):
     ) -> Iterator[FrameStream]:
         t = self._topic(info.name)
         dec = TopicDecoder(t, self._typestore(), str(self.path))
-        pending: list[NDArray[np.uint8]] = []
-        times: list[int] = []
-        color: ColorOrder = "gray"
+        batch = FrameBatcher(chunk_size)
         last = None
         for raw, log_ns in self._raw_messages(t.name):
             img, c, tu = dec.frame(raw, log_ns)
@@ -1258,14 +1256,5 @@ class MessageRecording(Recording):
                 warn_reader(f"{self.path}:{info.name}: frame stamps go back in time; clamped")
                 tu = last
             last = tu
-            if pending and (c != color or pending[0].shape != img.shape):
-                yield FrameStream(np.stack(pending), np.asarray(times, np.int64), color)
-                pending, times = [], []
-            color = c
-            pending.append(img)
-            times.append(tu)
-            if len(pending) >= chunk_size:
-                yield FrameStream(np.stack(pending), np.asarray(times, np.int64), color)
-                pending, times = [], []
-        if pending:
-            yield FrameStream(np.stack(pending), np.asarray(times, np.int64), color)
+            yield from batch.push(img, tu, c)
+        yield from batch.finish()
