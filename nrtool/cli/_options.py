@@ -18,6 +18,8 @@ __all__ = [
     "OutOpt",
     "SeedOpt",
     "SetOpt",
+    "StartOpt",
+    "StopOpt",
     "console",
     "err_console",
     "progress",
@@ -33,6 +35,16 @@ SetOpt = Annotated[
 ]
 SeedOpt = Annotated[int, typer.Option("--seed", help="Root seed; one seed gives identical output.")]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print machine-readable JSON.")]
+StartOpt = Annotated[
+    float | None,
+    typer.Option("--start", help="Start, seconds from the first frame.", show_default=False),
+]
+StopOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--stop", help="Stop (exclusive), seconds from the first frame.", show_default=False
+    ),
+]
 OutOpt = Annotated[Path, typer.Option("-o", "--output", help="Output file.")]
 
 

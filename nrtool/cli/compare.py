@@ -8,7 +8,15 @@ from typing import Annotated, Any
 
 import typer
 
-from nrtool.cli._options import JsonOpt, SeedOpt, SetOpt, console, err_console
+from nrtool.cli._options import (
+    JsonOpt,
+    SeedOpt,
+    SetOpt,
+    StartOpt,
+    StopOpt,
+    console,
+    err_console,
+)
 
 __all__ = ["register"]
 
@@ -69,16 +77,8 @@ def compare_cmd(
             help="Pool N×N blocks before the agreement metrics (tolerates misalignment).",
         ),
     ] = 1,
-    start: Annotated[
-        float | None,
-        typer.Option("--start", help="Start, seconds from the first frame.", show_default=False),
-    ] = None,
-    stop: Annotated[
-        float | None,
-        typer.Option(
-            "--stop", help="Stop (exclusive), seconds from the first frame.", show_default=False
-        ),
-    ] = None,
+    start: StartOpt = None,
+    stop: StopOpt = None,
     set_: SetOpt = None,
     seed: SeedOpt = 0,
     tolerance: Annotated[

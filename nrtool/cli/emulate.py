@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from nrtool.cli._options import SeedOpt, SetOpt, console, progress
+from nrtool.cli._options import SeedOpt, SetOpt, StartOpt, StopOpt, console, progress
 
 if TYPE_CHECKING:
     from rich.progress import Progress, TaskID
@@ -80,16 +80,8 @@ def emulate_cmd(
     resize: Annotated[
         str, typer.Option("--resize", help="Resize rule: max (OR-pooling), nearest, linear_label.")
     ] = "max",
-    start: Annotated[
-        float | None,
-        typer.Option("--start", help="Start, seconds from the first frame.", show_default=False),
-    ] = None,
-    stop: Annotated[
-        float | None,
-        typer.Option(
-            "--stop", help="Stop (exclusive), seconds from the first frame.", show_default=False
-        ),
-    ] = None,
+    start: StartOpt = None,
+    stop: StopOpt = None,
     fps: Annotated[
         float | None,
         typer.Option(
