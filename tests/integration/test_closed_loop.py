@@ -72,3 +72,41 @@ def test_snn_feedback_avoids_in_some_trials_where_the_baseline_never_does():
     assert sum(m["S"] for m in ms) >= 1
     assert np.mean([m["N_collisions"] for m in ms]) < mb["N_collisions"]
     assert np.mean([m["l_Y"] for m in ms]) > 1.2 * mb["l_Y"]
+
+
+@pytest.mark.parametrize(
+    ("offset", "axis", "sign"),
+    [
+        ((0.10, 0.07), 1, -1),  # obstacle left (+y) of the camera → EE pushed right (−y)
+        ((-0.10, 0.07), 1, +1),  # right → left
+        ((0.0, 0.15), 2, -1),  # above the camera (optical centre at z = 0.4725) → down
+        ((0.0, -0.10), 2, +1),  # below → up
+    ],
+    ids=["left", "right", "up", "down"],
+)
+def test_phi_points_away_from_an_approaching_obstacle_end_to_end(offset, axis, sign):
+    # The whole chain in the sim mount: render → M1 → SNN → FST → PF → T_cam→ee → DMP → arm.
+    # A white box approaches the (otherwise holding) EE along −x, offset from the camera axis;
+    # the decoded φ and the EE's displacement must point away from it (algorithms.md §8.3 #3).
+    from nrtool.sim.loop import TrialSpec
+    from nrtool.sim.scenes import ObstacleMotionSpec, ObstacleSpec, SceneSpec
+
+    res = resolve_params("tuned_task1", ("motion.timeout_s=2.0",))
+    start = (0.0, 0.0, 0.40)
+    dy, dz = offset
+    ob = ObstacleSpec(
+        shape="box", color="white", size=0.12, position=(0.6, dy, 0.40 + dz),
+        motion=ObstacleMotionSpec(end=(0.15, dy, 0.40 + dz), speed=0.36),
+    )  # fmt: skip
+    spec = TrialSpec(
+        name="sign", task=4, scene=SceneSpec(background="empty", obstacles=(ob,)),
+        start=start, goal=start, variant="start", wait_for_obstacle=True,
+    )  # fmt: skip
+    fb = FEEDBACKS.get("snn")(0, {"config": res.feedback})
+    tr = run_trial(spec, res.loop, fb, seed=0).trajectory
+    phi = tr.phi_decoded.mean(axis=0)
+    other = 3 - axis  # the other image-plane axis (1 ↔ 2)
+    assert sign * phi[axis] > 1.0
+    assert abs(phi[axis]) > abs(phi[other])
+    assert sign * (tr.y[-1, axis] - tr.y[0, axis]) > 0.005
+    assert np.all(tr.phi_decoded[:, 0] == 0)
