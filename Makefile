@@ -8,6 +8,7 @@ PY     := $(VENV)/bin/python
 PIP    := $(PY) -m pip
 NRTOOL := $(VENV)/bin/nrtool
 STAMP  := $(VENV)/.installed-dev
+DEMO   := reports/runs/demo
 export MPLBACKEND := Agg
 
 .PHONY: setup test test-slow test-all demo lint bench clean
@@ -31,10 +32,14 @@ test-slow: $(STAMP)  ## the slow tests only
 test-all: $(STAMP)
 	$(PY) -m pytest -q -m "not gpu"
 
-demo: $(STAMP)  ## emulate the bundled synthetic clip and print the summary
-	$(NRTOOL) emulate datasets/synthetic/looming_box.mp4 -o reports/runs/demo/looming_box_m1.h5 \
-	    --method M1 --preview reports/runs/demo/looming_box_m1_preview.mp4
-	$(NRTOOL) inspect reports/runs/demo/looming_box_m1.h5
+demo: $(STAMP)  ## the pipeline on bundled data: emulate, inspect, SNN + decoder, one closed-loop trial
+	$(NRTOOL) emulate datasets/synthetic/looming_box.mp4 -o $(DEMO)/looming_box_m1.h5 \
+	    --method M1 --preview $(DEMO)/looming_box_m1_preview.mp4
+	$(NRTOOL) inspect $(DEMO)/looming_box_m1.h5
+	$(NRTOOL) snn $(DEMO)/looming_box_m1.h5 -o $(DEMO)/looming_box_snn.h5 --plot $(DEMO)/snn_plots
+	$(NRTOOL) replay-trial --scenario 12 --feedback snn --params tuned_task1 --seed 0 \
+	    -o $(DEMO)/trial_s12_snn --force
+	@echo "demo outputs in $(DEMO)/"
 
 lint: $(STAMP)  ## ruff + mypy + import contracts
 	$(VENV)/bin/ruff format --check nrtool tests
