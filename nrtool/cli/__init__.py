@@ -60,9 +60,9 @@ def _root(
 
 def _register() -> None:
     # Each command group lives in its own module and adds itself here.
-    from nrtool.cli import bench, compare, emulate, ingest, sim, snn
+    from nrtool.cli import bench, compare, emulate, ingest, report, run, sim, snn
 
-    for mod in (emulate, compare, ingest, snn, sim, bench):
+    for mod in (emulate, compare, ingest, snn, sim, run, report, bench):
         mod.register(app)
 
 

@@ -1,0 +1,187 @@
+"""``nrtool run RECIPE`` and ``nrtool recipe validate|schema``: recipes → run directories."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any
+
+import typer
+
+from nrtool.cli._options import SetOpt, console, progress
+
+if TYPE_CHECKING:
+    from nrtool.experiments.recipe import RunSpec
+    from nrtool.experiments.runner import RecipePlan, RecipeResult
+
+__all__ = ["register"]
+
+RecipeArg = Annotated[
+    Path,
+    typer.Argument(
+        metavar="RECIPE", help="Recipe TOML file (see recipes/README.md).", show_default=False
+    ),
+]
+
+
+def _axes_text(spec: RunSpec) -> str:
+    return " ".join(f"{k}={v}" for k, v in spec.axes.items()) or "-"
+
+
+def _dry_run(plan: RecipePlan) -> None:
+    from rich.table import Table
+
+    done = plan.finished()
+    table = Table(title=f"{plan.recipe.name}: {len(plan.runs)} runs → {plan.out_dir}")
+    for col in ("#", "run", "swept values", "seed", "status"):
+        table.add_column(col)
+    for spec, fin in zip(plan.runs, done, strict=True):
+        table.add_row(
+            str(spec.index), spec.dirname, _axes_text(spec), str(spec.seed),
+            "finished" if fin else "to do",
+        )  # fmt: skip
+    con = console()
+    con.print(table)
+    con.print(
+        f"{sum(done)} finished, {len(done) - sum(done)} to run (recipe hash {plan.recipe_hash})",
+        highlight=False,
+    )
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.3g}"
+    return str(v)
+
+
+def _summary(result: RecipeResult) -> None:
+    from rich.table import Table
+
+    keys: list[str] = []
+    for o in result.outcomes:
+        keys.extend(k for k in o.summary if k not in keys)
+    table = Table(title=f"{result.plan.recipe.name} ({result.plan.recipe_hash})")
+    for col in ("run", "status", "wall [s]", *keys):
+        table.add_column(col)
+    for o in result.outcomes:
+        status = o.status if o.error is None else f"failed: {o.error}"
+        table.add_row(
+            o.label or o.run_id, status, f"{o.wall_s:.2f}",
+            *(_fmt(o.summary.get(k, "")) for k in keys),
+        )  # fmt: skip
+    con = console()
+    con.print(table)
+    c = result.counts
+    con.print(
+        f"{c['done']} run, {c['skipped']} already finished, {c['failed']} failed in "
+        f"{result.wall_s:.1f} s → {result.plan.out_dir}",
+        highlight=False,
+        soft_wrap=True,
+    )
+
+
+def run_cmd(
+    recipe: RecipeArg,
+    set_: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--set",
+            help="Override the recipe, dotted KEY=VALUE (repeatable): seed=3, scenario=13, "
+            "decode.t_act=0.4 (a stage parameter), sweep.trial_seed=0..9.",
+            show_default=False,
+        ),
+    ] = None,
+    output: Annotated[
+        Path | None,
+        typer.Option(
+            "-o",
+            "--output",
+            help="Recipe directory (default reports/runs/<name>/<hash>).",
+            show_default=False,
+        ),
+    ] = None,
+    jobs: Annotated[int, typer.Option("--jobs", "-j", help="Parallel runs.")] = 1,
+    engine: Annotated[
+        str, typer.Option("--engine", help="local (process pool) or ray (distributed extra).")
+    ] = "local",
+    force: Annotated[bool, typer.Option("--force", help="Rerun finished runs too.")] = False,
+    dry_run: Annotated[
+        bool, typer.Option("--dry-run", help="List the expanded runs; run nothing.")
+    ] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+) -> None:
+    """Run a recipe: every run of its sweep into a resumable, content-addressed directory.
+
+    Finished runs (with metrics.json) are skipped, so an interrupted sweep resumes where it
+    stopped; --force reruns them. Exit code 1 when any run failed.
+    """
+    from contextlib import ExitStack
+
+    from nrtool.errors import NrtoolError
+    from nrtool.experiments.parallel import check_engine
+    from nrtool.experiments.recipe import load_recipe
+    from nrtool.experiments.runner import plan_recipe, run_recipe
+
+    check_engine(engine, jobs)
+    rec = load_recipe(recipe, set_ or [])
+    if dry_run:
+        _dry_run(plan_recipe(rec, output))
+        return
+    with ExitStack() as stack:
+        state: dict[str, Any] = {}
+
+        def on_plan(plan: RecipePlan, n: int) -> None:
+            bar = stack.enter_context(progress(disable=quiet))
+            state["bar"] = bar
+            state["task"] = bar.add_task(f"{plan.recipe.name}", total=len(plan.runs))
+
+        def on_run(outcome: Any) -> None:
+            bar = state.get("bar")
+            if bar is not None:
+                bar.advance(state["task"])
+                if outcome.status == "failed":
+                    bar.console.print(
+                        f"[red]run {outcome.label or outcome.run_id} failed:[/red] {outcome.error}",
+                        highlight=False,
+                    )
+
+        result = run_recipe(
+            rec, out_dir=output, jobs=jobs, engine=engine, force=force, on_plan=on_plan,
+            on_run=on_run,
+        )  # fmt: skip
+    _summary(result)
+    failed = result.counts["failed"]
+    if failed:
+        msg = f"{failed} of {len(result.outcomes)} runs failed (see their log.txt)"
+        raise NrtoolError(msg)
+
+
+def validate_cmd(recipe: RecipeArg, set_: SetOpt = None) -> None:
+    """Validate a recipe and every stage parameter it names; print the number of runs."""
+    from nrtool.experiments.recipe import expand_recipe, load_recipe, recipe_hash
+
+    rec = load_recipe(recipe, set_ or [])
+    runs = expand_recipe(rec)
+    console().print(
+        f"{recipe}: valid; kind {rec.kind}, {len(runs)} runs, hash {recipe_hash(rec)}",
+        highlight=False,
+        soft_wrap=True,
+    )
+
+
+def schema_cmd() -> None:
+    """Print the JSON schema of recipe files."""
+    from nrtool.experiments.recipe import recipe_schema
+
+    typer.echo(json.dumps(recipe_schema(), indent=2))
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``nrtool run`` and the ``nrtool recipe`` group."""
+    app.command("run", no_args_is_help=True)(run_cmd)
+    group = typer.Typer(
+        help="Recipe files: validate them, print their schema.", no_args_is_help=True
+    )
+    group.command("validate", no_args_is_help=True)(validate_cmd)
+    group.command("schema")(schema_cmd)
+    app.add_typer(group, name="recipe")

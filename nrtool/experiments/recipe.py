@@ -1,0 +1,832 @@
+"""Experiment recipes: one TOML file → a validated, deterministic list of runs.
+
+A recipe names what to run (``kind``), the stage parameters, the seed and a ``[sweep]`` grid::
+
+    name = "ablation_decoders"
+    kind = "trials"                  # trials | snn | emulate
+    seed = 0                         # root seed of every run (unless swept as trial_seed)
+    params = "tuned_task1"           # a named parameter set or a TOML file (like --params)
+
+    [set]                            # stage parameters, keys as in --set (nested or dotted)
+    "motion.timeout_s" = 15.0
+    [set.decode.pf]
+    phi_max = 150.0
+
+    [trials]                         # the kind's own options (one table, named after the kind)
+    scenario = "12"
+    feedback = "snn"
+
+    [sweep]                          # a grid: every combination is one run
+    feedback = ["snn", "raw-events", "random-events", "none"]
+    scenario = ["12", "13"]
+    trial_seed = "0..4"              # inclusive integer range: 0, 1, 2, 3, 4
+    "decode.t_act" = [0.3, 0.5]
+
+Kinds and their option tables:
+
+* ``trials`` (``[trials]``, :class:`TrialsOptions`) — closed-loop replay trials
+  (:func:`nrtool.experiments.trial.replay_trial`); stage parameters are the loop's and the
+  feedback's keys (:func:`nrtool.experiments.params.resolve_params` validates them);
+* ``snn`` (``[offline]``, :class:`OfflineOptions`) — the C-SNN and a decoder over an event
+  recording (the wiring of ``nrtool snn``); stage parameters ``snn.*`` and ``decode.*``
+  (decoder ablations: ``"decode.decoder" = ["fst", "raw-events", "random-events"]``; weight
+  seeds: ``"snn.weight_seed" = [1, 2, 3]``);
+* ``emulate`` (``[emulation]``, :class:`EmulationOptions`) — emulation of an input with one
+  method per run: stage parameters ``method`` and ``emulate.*`` (the method's own config, e.g.
+  ``"emulate.theta" = [20, 28, 36]``).
+
+A ``[sweep]`` key is either a field of the kind's option table (``scenario``, ``feedback``,
+``input`` …), ``trial_seed`` (the run's root seed) or a dotted stage parameter. A value is a
+list, an inclusive integer range ``"a..b"`` or a scalar (one value). Runs are the Cartesian
+product in the order the keys appear (first key outermost), so the expansion is deterministic;
+runs whose effective parameters are identical are run once (a ``none`` baseline trial ignores
+the feedback's ``method``/``emulate``/``snn``/``decode`` keys, so a weight-seed sweep does not
+repeat it).
+
+Every key is validated before anything runs: an unknown recipe key, option, stage parameter or
+sweep value is a :class:`~nrtool.errors.RecipeError` naming the file and the key. Relative
+paths (``params`` files, ``input``, ``scenarios_file``) are resolved against the recipe file's
+folder. The content hash of a recipe covers its canonical form (``description`` excluded,
+input and parameter files replaced by their sha256) and the nrtool version.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import re
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import cache
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import Field, ValidationError, field_validator
+
+from nrtool import __version__
+from nrtool.core.config import StageConfig, load_toml, parse_override
+from nrtool.errors import ConfigError, NrtoolError, RecipeError
+
+__all__ = [
+    "KIND_TABLES",
+    "EmulationOptions",
+    "OfflineOptions",
+    "Recipe",
+    "RunSpec",
+    "TrialsOptions",
+    "apply_recipe_overrides",
+    "canonical_json",
+    "expand_recipe",
+    "file_sha256",
+    "flatten",
+    "load_recipe",
+    "parse_sweep_values",
+    "recipe_from_dict",
+    "recipe_hash",
+    "recipe_schema",
+    "validate_recipe",
+]
+
+Kind = Literal["trials", "snn", "emulate"]
+#: The option table of each kind.
+KIND_TABLES: dict[str, str] = {"trials": "trials", "snn": "offline", "emulate": "emulation"}
+#: Stage-parameter heads each kind accepts (None: everything ``resolve_params`` accepts).
+_KIND_PARAM_HEADS: dict[str, tuple[str, ...] | None] = {
+    "trials": None,
+    "snn": ("snn", "decode"),
+    "emulate": ("method", "emulate"),
+}
+_FEEDBACK_KEYS = ("method", "emulate", "snn", "decode")
+_RANGE_RE = re.compile(r"^\s*(-?\d+)\s*\.\.\s*(-?\d+)\s*$")
+_MAX_RUNS = 100_000
+SEED_AXIS = "trial_seed"
+
+
+class TrialsOptions(StageConfig):
+    """``[trials]``: what one closed-loop trial runs (each field can be a sweep axis).
+
+    Attributes:
+        scenario: paper id 0–31, grid id or an id from ``scenarios_file``.
+        feedback: ``none`` (the baseline), ``snn``, ``raw-events`` or ``random-events``.
+        scenarios_file: TOML with ``[[scenario]]`` tables (relative to the recipe).
+        record: write ``recording.h5`` (frames and events) for perception feedbacks.
+        plot: write ``trajectory.png``.
+    """
+
+    scenario: str = "12"
+    feedback: str = "snn"
+    scenarios_file: str | None = None
+    record: bool = False
+    plot: bool = False
+
+    @field_validator("scenario", mode="before")
+    @classmethod
+    def _id_text(cls, v: Any) -> Any:
+        # paper ids are numbers; TOML and --set give 12 for "12"
+        return str(v) if isinstance(v, int) and not isinstance(v, bool) else v
+
+
+class OfflineOptions(StageConfig):
+    """``[offline]``: the event recording the SNN runs over (kind ``snn``).
+
+    Attributes:
+        input: any recording nrtool reads (relative to the recipe file).
+        frames: one image per frame (emulated recordings); None: frames for emulated data,
+            else ``window``.
+        window: fixed binning window such as ``"33ms"`` (None: frames, or 33 ms).
+    """
+
+    input: str = Field(min_length=1)
+    frames: bool | None = None
+    window: str | None = None
+
+
+class EmulationOptions(StageConfig):
+    """``[emulation]``: the frames to emulate (kind ``emulate``).
+
+    Attributes:
+        input: video, image folder or recording with frames (relative to the recipe file).
+        erosion: ``s_BE`` at the input resolution (0 or 1: off).
+        size: output sensor ``WxH`` (OR-pooling), None: the input size.
+        start_s: first time to emulate [s from the first frame].
+        stop_s: end time (exclusive) [s from the first frame].
+        fps: frame rate for index-based timestamps (videos, image folders).
+        keep_events: keep ``events.h5`` in the run directory.
+    """
+
+    input: str = Field(min_length=1)
+    erosion: int = Field(0, ge=0)
+    size: str | None = None
+    start_s: float | None = None
+    stop_s: float | None = None
+    fps: float | None = Field(None, gt=0)
+    keep_events: bool = True
+
+
+_OPTION_MODELS: dict[str, type[StageConfig]] = {
+    "trials": TrialsOptions,
+    "snn": OfflineOptions,
+    "emulate": EmulationOptions,
+}
+
+
+class Recipe(StageConfig):
+    """A recipe file (module docstring).
+
+    Attributes:
+        name: run-directory name (letters, digits, ``._-``).
+        description: free text (not part of the hash).
+        kind: ``trials``, ``snn`` or ``emulate``.
+        seed: root seed of every run (``[sweep] trial_seed`` replaces it per run).
+        params: a named parameter set (``default``, ``tuned_task1``) or a TOML file.
+        set: stage parameters (keys as ``--set``; nested tables or dotted keys).
+        trials: options of kind ``trials``.
+        offline: options of kind ``snn``.
+        emulation: options of kind ``emulate``.
+        sweep: grid axes (dotted key → list, ``"a..b"`` range or scalar).
+        source: the file the recipe came from (set by :func:`load_recipe`; not in the hash).
+    """
+
+    name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]*$", max_length=80)
+    description: str = ""
+    kind: Kind
+    seed: int = 0
+    params: str | None = None
+    set: dict[str, Any] = Field(default_factory=dict)
+    trials: TrialsOptions | None = None
+    offline: OfflineOptions | None = None
+    emulation: EmulationOptions | None = None
+    sweep: dict[str, Any] = Field(default_factory=dict)
+    source: str | None = Field(None, exclude=True)
+
+    @property
+    def base_dir(self) -> Path:
+        """Folder relative paths are resolved against (the recipe's, else the cwd)."""
+        return Path(self.source).parent if self.source else Path()
+
+    @property
+    def options(self) -> StageConfig:
+        """The option table of :attr:`kind` (defaults when the table is absent)."""
+        opts = getattr(self, KIND_TABLES[self.kind])
+        if opts is None:
+            return _OPTION_MODELS[self.kind]()
+        return opts  # type: ignore[no-any-return]
+
+    def where(self) -> str:
+        """Prefix of error messages: the file, else the recipe name."""
+        return self.source or f"recipe {self.name!r}"
+
+
+@dataclass(frozen=True, slots=True)
+class RunSpec:
+    """One expanded run of a recipe.
+
+    Attributes:
+        index: position in the expansion (after removing duplicates).
+        run_id: 12 hex digits of the run's content hash.
+        label: readable name built from the swept values.
+        kind: the recipe's kind.
+        axes: the swept values of this run (key → value, in sweep order).
+        options: the kind's option table for this run (paths resolved, JSON-ready).
+        seed: the run's root seed.
+        params: the parameter-set name or resolved TOML path, or None.
+        overrides: effective stage-parameter overrides, ``KEY=VALUE`` (sorted by key).
+        inputs: sha256 of every input file (path → digest).
+    """
+
+    index: int
+    run_id: str
+    label: str
+    kind: str
+    axes: dict[str, Any]
+    options: dict[str, Any]
+    seed: int
+    params: str | None
+    overrides: tuple[str, ...]
+    inputs: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def dirname(self) -> str:
+        """Sub-directory name: ``<label>--<run_id>``."""
+        return f"{self.label}--{self.run_id}" if self.label else self.run_id
+
+    def param_values(self) -> dict[str, Any]:
+        """Stage overrides as a flat ``{dotted key: value}`` dict."""
+        out: dict[str, Any] = {}
+        for item in self.overrides:
+            keys, value = parse_override(item)
+            out[".".join(keys)] = value
+        return out
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def canonical_json(obj: Any) -> str:
+    """Compact JSON with sorted keys (the form every hash is taken over)."""
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str)
+
+
+@cache
+def _digest_cached(path: str, mtime_ns: int, size: int) -> str:
+    h = hashlib.sha256()
+    p = Path(path)
+    if p.is_dir():
+        for q in sorted(x for x in p.rglob("*") if x.is_file()):
+            h.update(q.relative_to(p).as_posix().encode() + b"\0")
+            h.update(bytes.fromhex(file_sha256(q)))
+        return h.hexdigest()
+    with p.open("rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def file_sha256(path: str | Path) -> str:
+    """sha256 of a file (or of a folder's files, relative name and content, sorted)."""
+    p = Path(path).resolve()
+    st = p.stat()
+    return _digest_cached(str(p), st.st_mtime_ns, st.st_size)
+
+
+def flatten(table: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Flatten nested tables into dotted keys (``{"a": {"b": 1}}`` → ``{"a.b": 1}``)."""
+    out: dict[str, Any] = {}
+    for k, v in table.items():
+        key = f"{prefix}.{k}" if prefix else str(k)
+        if isinstance(v, Mapping):
+            out.update(flatten(v, key))
+        else:
+            out[key] = v
+    return out
+
+
+def _override(key: str, value: Any) -> str:
+    # JSON literals are TOML literals for numbers, booleans, strings and arrays, and
+    # parse_override falls back to JSON for the rest (inline tables, null).
+    return f"{key}={json.dumps(value)}"
+
+
+def parse_sweep_values(key: str, value: Any, where: str = "") -> list[Any]:
+    """The values of one sweep axis: a list, an inclusive range ``"a..b"`` or a scalar.
+
+    Raises:
+        RecipeError: an empty list or a descending range.
+    """
+    if isinstance(value, list):
+        if not value:
+            msg = f"{where}[sweep] {key!r}: empty list (give at least one value)"
+            raise RecipeError(msg)
+        return list(value)
+    if isinstance(value, str):
+        m = _RANGE_RE.match(value)
+        if m:
+            a, b = int(m.group(1)), int(m.group(2))
+            if b < a:
+                msg = f"{where}[sweep] {key!r}: range {value!r} is descending (write 'low..high')"
+                raise RecipeError(msg)
+            return list(range(a, b + 1))
+    return [value]
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def _format_error(err: ValidationError) -> str:
+    parts = []
+    for e in err.errors():
+        loc = ".".join(str(x) for x in e["loc"]) or "(root)"
+        parts.append(
+            f"{loc}: unknown key" if e["type"] == "extra_forbidden" else f"{loc}: {e['msg']}"
+        )
+    return "; ".join(parts)
+
+
+def recipe_from_dict(data: Mapping[str, Any], source: str | Path | None = None) -> Recipe:
+    """Validate a recipe mapping (the parsed TOML).
+
+    Raises:
+        RecipeError: an unknown key, a wrong type or a table of another kind.
+    """
+    where = str(source) if source is not None else "recipe"
+    try:
+        recipe = Recipe.model_validate(
+            {**dict(data), "source": str(source) if source is not None else None}
+        )
+    except ValidationError as err:
+        msg = f"{where}: {_format_error(err)}"
+        raise RecipeError(msg) from None
+    own = KIND_TABLES[recipe.kind]
+    for kind, table in KIND_TABLES.items():
+        if table != own and table in data:
+            msg = (
+                f"{where}: [{table}] belongs to kind {kind!r}; this recipe is kind "
+                f"{recipe.kind!r} (use [{own}])"
+            )
+            raise RecipeError(msg)
+    if recipe.kind != "trials" and own not in data:
+        msg = f"{where}: kind {recipe.kind!r} needs an [{own}] table with at least 'input'"
+        raise RecipeError(msg)
+    return recipe
+
+
+def apply_recipe_overrides(data: Mapping[str, Any], overrides: Iterable[str]) -> dict[str, Any]:
+    """Apply ``nrtool run --set`` items to a parsed recipe.
+
+    ``KEY`` is a dotted path into the recipe (``seed``, ``trials.scenario``,
+    ``sweep.decode.t_act``, ``set.decode.t_act``). A key whose first part is not a recipe field
+    is a shortcut: a field of the kind's option table (``scenario=13``), ``trial_seed`` (the
+    seed) or else a stage parameter (``decode.t_act=0.4`` → ``[set]``). A ``--set`` of a swept
+    key fixes it: the axis is removed.
+
+    Raises:
+        ConfigError: an item without ``=``.
+    """
+    out: dict[str, Any] = json.loads(json.dumps(dict(data), default=str))
+    kind = str(out.get("kind", "trials"))
+    table = KIND_TABLES.get(kind, "trials")
+    fields = set(_OPTION_MODELS.get(kind, TrialsOptions).model_fields)
+    for item in overrides:
+        keys, value = parse_override(item)
+        head = keys[0]
+        sweep = out.setdefault("sweep", {})
+        sweep_flat = flatten(sweep) if isinstance(sweep, Mapping) else {}
+        if head == "sweep" and len(keys) > 1:
+            sweep_flat[".".join(keys[1:])] = value
+            out["sweep"] = sweep_flat
+            continue
+        if head in Recipe.model_fields and head not in ("set", "sweep"):
+            node = out
+            for k in keys[:-1]:
+                child = node.get(k)
+                if not isinstance(child, dict):
+                    child = {}
+                    node[k] = child
+                node = child
+            node[keys[-1]] = value
+            if head == table and len(keys) == 2:
+                sweep_flat.pop(keys[1], None)
+                out["sweep"] = sweep_flat
+            continue
+        if head == "set":
+            keys = keys[1:]
+            if not keys:
+                msg = f"--set {item!r}: give a stage parameter, e.g. set.decode.t_act=0.4"
+                raise ConfigError(msg)
+        dotted = ".".join(keys)
+        if dotted == SEED_AXIS:
+            out["seed"] = value
+        elif len(keys) == 1 and keys[0] in fields:
+            out.setdefault(table, {})[keys[0]] = value
+        else:
+            st = out.setdefault("set", {})
+            st_flat = flatten(st) if isinstance(st, Mapping) else {}
+            st_flat[dotted] = value
+            out["set"] = st_flat
+        sweep_flat.pop(dotted, None)
+        out["sweep"] = sweep_flat
+    return out
+
+
+def load_recipe(path: str | Path, overrides: Iterable[str] = ()) -> Recipe:
+    """Read a recipe TOML file, apply ``--set`` items and validate it (not its parameters).
+
+    Raises:
+        ConfigError: missing file or invalid TOML.
+        RecipeError: bad recipe keys (see :func:`validate_recipe` for the stage parameters).
+    """
+    p = Path(path)
+    if p.is_dir():
+        msg = f"{p}: is a directory; give a recipe TOML file"
+        raise RecipeError(msg)
+    data = load_toml(p)
+    ov = list(overrides)
+    if ov:
+        data = apply_recipe_overrides(data, ov)
+    return recipe_from_dict(data, p)
+
+
+def recipe_schema() -> dict[str, Any]:
+    """JSON schema of a recipe file."""
+    schema = Recipe.model_json_schema()
+    schema.get("properties", {}).pop("source", None)
+    return schema
+
+
+# --------------------------------------------------------------------------- resolution
+
+
+@dataclass(slots=True)
+class _Context:
+    recipe: Recipe
+    where: str
+    params_path: str | None
+    params_digest: str | None
+    base_params: dict[str, Any]
+    set_items: dict[str, Any]
+    axes: list[tuple[str, list[Any]]]
+    option_axes: set[str]
+
+
+def _resolve_path(recipe: Recipe, text: str, what: str) -> Path:
+    p = Path(text).expanduser()
+    if not p.is_absolute():
+        p = recipe.base_dir / p
+    if not p.exists():
+        msg = f"{recipe.where()}: {what} {text!r}: {p} does not exist"
+        raise RecipeError(msg)
+    return p
+
+
+def _context(recipe: Recipe) -> _Context:
+    from nrtool.experiments.params import PARAMETER_SETS, load_params
+
+    where = recipe.where()
+    params_path: str | None = None
+    digest: str | None = None
+    base: dict[str, Any] = {}
+    if recipe.params is not None:
+        if recipe.params in PARAMETER_SETS:
+            params_path = recipe.params
+        else:
+            p = _resolve_path(recipe, recipe.params, "params")
+            params_path = str(p.resolve())
+            digest = file_sha256(p)
+        try:
+            base = load_params(params_path)
+        except ConfigError as err:
+            msg = f"{where}: params: {err}"
+            raise RecipeError(msg) from None
+    set_items = flatten(recipe.set)
+    fields = set(_OPTION_MODELS[recipe.kind].model_fields)
+    axes: list[tuple[str, list[Any]]] = []
+    option_axes: set[str] = set()
+    for key, value in flatten(recipe.sweep).items():
+        values = parse_sweep_values(key, value, f"{where}: ")
+        if key in fields:
+            option_axes.add(key)
+        elif key == SEED_AXIS:
+            bad = [v for v in values if not isinstance(v, int) or isinstance(v, bool)]
+            if bad:
+                msg = f"{where}: [sweep] {key!r}: seeds must be integers, got {bad[0]!r}"
+                raise RecipeError(msg)
+        axes.append((key, values))
+    n = 1
+    for _, vals in axes:
+        n *= len(vals)
+    if n > _MAX_RUNS:
+        msg = f"{where}: [sweep] expands to {n} runs (more than {_MAX_RUNS}); split the recipe"
+        raise RecipeError(msg)
+    return _Context(recipe, where, params_path, digest, base, set_items, axes, option_axes)
+
+
+def _check_heads(ctx: _Context, keys: Iterable[str], section: str) -> None:
+    heads = _KIND_PARAM_HEADS[ctx.recipe.kind]
+    if heads is None:
+        return
+    for key in keys:
+        if key.split(".", 1)[0] not in heads:
+            allowed = ", ".join(f"{h}.*" if h != "method" else h for h in heads)
+            msg = (
+                f"{ctx.where}: {section} {key!r}: kind {ctx.recipe.kind!r} takes only "
+                f"{allowed} stage parameters"
+            )
+            raise RecipeError(msg)
+
+
+def _validate_params(ctx: _Context, values: Mapping[str, Any], options: StageConfig) -> None:
+    """Validate the stage parameters of one run with the stages' own configs."""
+    from nrtool.core.config import build_config
+
+    items = [_override(k, v) for k, v in values.items()]
+    kind = ctx.recipe.kind
+    if kind == "trials":
+        from nrtool.experiments.params import resolve_params
+
+        resolve_params(ctx.params_path, items)
+        return
+    if kind == "snn":
+        model = _snn_model()
+        base = {k: v for k, v in ctx.base_params.items() if k in ("snn", "decode")}
+        cfg: Any = build_config(model, base, items)
+        from nrtool.decode import DECODERS
+
+        DECODERS.get(cfg.decode.decoder)
+        return
+    from nrtool.emulate import EMULATORS
+
+    base = {k: v for k, v in ctx.base_params.items() if k in ("method", "emulate")}
+    merged = dict(base)
+    for k, v in values.items():
+        if k == "method":
+            merged["method"] = v
+    method = str(merged.get("method", "m1")).strip().lower()
+    cls = EMULATORS.get(method)
+    emu = dict(base.get("emulate", {}))
+    emu_items = [i[len("emulate.") :] for i in items if i.startswith("emulate.")]
+    build_config(cls.Config, emu, emu_items, where="emulate")
+    _ = options
+
+
+@cache
+def _snn_model() -> type[StageConfig]:
+    from nrtool.decode.config import DecodeConfig
+    from nrtool.snn.config import SnnConfig
+
+    class OfflineSnnConfig(StageConfig):
+        """Stage parameters of kind ``snn``: ``snn.*`` and ``decode.*``."""
+
+        snn: SnnConfig = SnnConfig()
+        decode: DecodeConfig = DecodeConfig()
+
+    return OfflineSnnConfig
+
+
+def snn_stage_config(params: str | None, overrides: Sequence[str]) -> Any:
+    """Build the ``snn``/``decode`` config of a run of kind ``snn``."""
+    from nrtool.core.config import build_config
+    from nrtool.experiments.params import load_params
+
+    base = {k: v for k, v in load_params(params).items() if k in ("snn", "decode")}
+    return build_config(_snn_model(), base, list(overrides))
+
+
+def emulate_stage_config(
+    params: str | None, overrides: Sequence[str]
+) -> tuple[str, dict[str, Any]]:
+    """The method and ``emulate`` parameters of a run of kind ``emulate``."""
+    from nrtool.experiments.params import load_params
+
+    base = load_params(params)
+    method = str(base.get("method", "m1"))
+    emu: dict[str, Any] = dict(base.get("emulate", {}))
+    for item in overrides:
+        keys, value = parse_override(item)
+        if keys == ["method"]:
+            method = str(value)
+        elif keys[0] == "emulate":
+            node = emu
+            for k in keys[1:-1]:
+                node = node.setdefault(k, {})
+            node[keys[-1]] = value
+    return method.strip().lower(), emu
+
+
+def _build_options(ctx: _Context, values: Mapping[str, Any], label: str) -> StageConfig:
+    model = _OPTION_MODELS[ctx.recipe.kind]
+    base = ctx.recipe.options.model_dump(mode="json")
+    base.update(values)
+    try:
+        return model.model_validate(base)
+    except ValidationError as err:
+        table = KIND_TABLES[ctx.recipe.kind]
+        msg = f"{ctx.where}: {label}: [{table}] {_format_error(err)}"
+        raise RecipeError(msg) from None
+
+
+def _check_options(ctx: _Context, opts: StageConfig, label: str) -> dict[str, str]:
+    """Check names and paths of an option table; return the input digests."""
+    inputs: dict[str, str] = {}
+    if isinstance(opts, TrialsOptions):
+        from nrtool.experiments.scenarios import get_scenario, load_scenarios_toml
+        from nrtool.experiments.trial import FEEDBACKS
+
+        custom: tuple[Any, ...] = ()
+        if opts.scenarios_file is not None:
+            p = _resolve_path(ctx.recipe, opts.scenarios_file, "scenarios_file")
+            custom = load_scenarios_toml(p)
+            inputs[str(p.resolve())] = file_sha256(p)
+        get_scenario(opts.scenario, custom)
+        FEEDBACKS.get(opts.feedback)
+    elif isinstance(opts, OfflineOptions | EmulationOptions):
+        p = _resolve_path(ctx.recipe, opts.input, "input")
+        inputs[str(p.resolve())] = file_sha256(p)
+        if isinstance(opts, OfflineOptions) and opts.frames and opts.window is not None:
+            msg = f"{ctx.where}: {label}: [offline] frames and window exclude each other"
+            raise RecipeError(msg)
+        if isinstance(opts, EmulationOptions) and opts.size is not None:
+            from nrtool.core.geometry import parse_size
+
+            try:
+                parse_size(opts.size)
+            except ValueError as err:
+                msg = f"{ctx.where}: {label}: [emulation] size: {err}"
+                raise RecipeError(msg) from None
+    return inputs
+
+
+def _wrap(ctx: _Context, label: str, err: NrtoolError) -> RecipeError:
+    return RecipeError(f"{ctx.where}: {label}: {err}")
+
+
+def _resolved_options(ctx: _Context, opts: StageConfig) -> dict[str, Any]:
+    d = opts.model_dump(mode="json")
+    for key in ("input", "scenarios_file"):
+        if d.get(key) is not None:
+            d[key] = str(_resolve_path(ctx.recipe, d[key], key).resolve())
+    return d
+
+
+def _canonical_options(opts: Mapping[str, Any], inputs: Mapping[str, str]) -> dict[str, Any]:
+    out = dict(opts)
+    for key in ("input", "scenarios_file"):
+        if out.get(key) is not None:
+            out[key] = {"sha256": inputs[out[key]]}
+    return out
+
+
+def _label(axes: Mapping[str, Any]) -> str:
+    parts = []
+    for k, v in axes.items():
+        short = k.rsplit(".", 1)[-1]
+        if short == SEED_AXIS:
+            short = "seed"
+        val = Path(v).stem if k == "input" and isinstance(v, str) else v
+        parts.append(f"{short}-{val}")
+    text = "_".join(parts)
+    text = re.sub(r"[^A-Za-z0-9._-]+", "", text)
+    return text[:80].strip("._-")
+
+
+def _effective(kind: str, options: Mapping[str, Any], values: dict[str, Any]) -> dict[str, Any]:
+    if kind == "trials" and str(options.get("feedback", "")).strip().lower() == "none":
+        # the baseline builds no perception pipeline: its results cannot depend on these keys
+        return {k: v for k, v in values.items() if k.split(".", 1)[0] not in _FEEDBACK_KEYS}
+    return values
+
+
+def _combos(ctx: _Context) -> Iterator[dict[str, Any]]:
+    keys = [k for k, _ in ctx.axes]
+    for combo in itertools.product(*(vals for _, vals in ctx.axes)):
+        yield dict(zip(keys, combo, strict=True))
+
+
+def expand_recipe(recipe: Recipe, *, validate: bool = True) -> list[RunSpec]:
+    """Expand a recipe into its runs (deterministic order; duplicates removed).
+
+    Args:
+        recipe: the recipe.
+        validate: validate every distinct parameter combination with the stages' configs
+            (fails before anything runs).
+
+    Raises:
+        RecipeError: a bad key or value; the message names the file, the run and the key.
+    """
+    ctx = _context(recipe)
+    where = ctx.where
+    kind = recipe.kind
+    param_axes = [k for k, _ in ctx.axes if k not in ctx.option_axes and k != SEED_AXIS]
+    _check_heads(ctx, ctx.set_items, "[set]")
+    _check_heads(ctx, param_axes, "[sweep]")
+    if validate:
+        # each part alone first, so an error names its own key
+        try:
+            _validate_params(ctx, ctx.set_items, recipe.options)
+        except NrtoolError as err:
+            raise _wrap(ctx, "[set]" if ctx.set_items else "params", err) from None
+        for key, vals in ctx.axes:
+            if key in param_axes:
+                for v in vals:
+                    try:
+                        _validate_params(ctx, {**ctx.set_items, key: v}, recipe.options)
+                    except NrtoolError as err:
+                        raise _wrap(ctx, f"[sweep] {key}={v!r}", err) from None
+    runs: list[RunSpec] = []
+    seen: set[str] = set()
+    checked_params: set[str] = set()
+    checked_opts: dict[str, dict[str, str]] = {}
+    for axes in _combos(ctx):
+        label = _label(axes) or "run"
+        opt_vals = {k: v for k, v in axes.items() if k in ctx.option_axes}
+        opts = _build_options(ctx, opt_vals, label)
+        okey = canonical_json(opts.model_dump(mode="json"))
+        if okey not in checked_opts:
+            try:
+                checked_opts[okey] = _check_options(ctx, opts, label)
+            except RecipeError:
+                raise
+            except NrtoolError as err:
+                raise _wrap(ctx, label, err) from None
+        inputs = checked_opts[okey]
+        options = _resolved_options(ctx, opts)
+        values = {**ctx.set_items, **{k: axes[k] for k in param_axes}}
+        values = _effective(kind, options, values)
+        pkey = canonical_json(values)
+        if validate and pkey not in checked_params:
+            try:
+                _validate_params(ctx, values, opts)
+            except NrtoolError as err:
+                raise _wrap(ctx, label, err) from None
+            checked_params.add(pkey)
+        seed = int(axes.get(SEED_AXIS, recipe.seed))
+        overrides = tuple(_override(k, values[k]) for k in sorted(values))
+        canon = {
+            "kind": kind,
+            "params": ctx.params_digest or ctx.params_path,
+            "overrides": list(overrides),
+            "options": _canonical_options(options, inputs),
+            "seed": seed,
+            "nrtool": __version__,
+        }
+        run_id = hashlib.sha256(canonical_json(canon).encode()).hexdigest()[:12]
+        if run_id in seen:
+            continue
+        seen.add(run_id)
+        runs.append(
+            RunSpec(
+                index=len(runs),
+                run_id=run_id,
+                label=label if ctx.axes else "",
+                kind=kind,
+                axes=axes,
+                options=options,
+                seed=seed,
+                params=ctx.params_path,
+                overrides=overrides,
+                inputs=inputs,
+            )
+        )
+    if not runs:  # pragma: no cover - product of non-empty axes is never empty
+        msg = f"{where}: the recipe expands to no runs"
+        raise RecipeError(msg)
+    return runs
+
+
+def validate_recipe(recipe: Recipe) -> list[RunSpec]:
+    """Validate everything a recipe names; return its runs (alias of :func:`expand_recipe`)."""
+    return expand_recipe(recipe, validate=True)
+
+
+def canonical_recipe(recipe: Recipe) -> dict[str, Any]:
+    """The recipe as hashed: no description, files replaced by their sha256."""
+    from nrtool.experiments.params import PARAMETER_SETS
+
+    d = recipe.model_dump(mode="json", exclude={"description", "source"})
+    d["set"] = flatten(recipe.set)
+    d["sweep"] = flatten(recipe.sweep)
+    if recipe.params is not None and recipe.params not in PARAMETER_SETS:
+        d["params"] = {"sha256": file_sha256(_resolve_path(recipe, recipe.params, "params"))}
+    table = KIND_TABLES[recipe.kind]
+    opts = recipe.options.model_dump(mode="json")
+    swept = set(d["sweep"])
+    for key in ("input", "scenarios_file"):
+        if key in swept:
+            opts[key] = None  # every run names its own (below)
+        elif opts.get(key) is not None:
+            opts[key] = {"sha256": file_sha256(_resolve_path(recipe, opts[key], key))}
+    d[table] = opts
+    for key in ("input", "scenarios_file"):
+        vals = d["sweep"].get(key)
+        if vals is not None:
+            d["sweep"][key] = [
+                {"sha256": file_sha256(_resolve_path(recipe, str(v), key))}
+                for v in parse_sweep_values(key, vals)
+            ]
+    return d
+
+
+def recipe_hash(recipe: Recipe) -> str:
+    """16 hex digits of sha256 over the canonical recipe and the nrtool version."""
+    doc = {"recipe": canonical_recipe(recipe), "nrtool": __version__}
+    return hashlib.sha256(canonical_json(doc).encode()).hexdigest()[:16]

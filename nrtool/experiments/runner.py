@@ -1,0 +1,644 @@
+"""Execute a recipe into a content-addressed, resumable run directory.
+
+Layout (``design.md`` §6)::
+
+    reports/runs/<recipe name>/<recipe hash>/      (or the directory given with -o)
+        manifest.json     scope "recipe": canonical recipe, hash, versions, run ids, counts
+        recipe.json       the canonical recipe as hashed
+        <label>--<run id>/                         one per expanded run
+            manifest.json scope "run": parameters, seeds, input sha256, versions, stage times
+            metrics.json  written last (temporary name + rename): its presence = finished
+            log.txt       start/end lines, the traceback of a failure
+            trajectory.h5 (trials), steps.npz (snn), events.h5 (emulate) …
+
+A run is finished exactly when its ``metrics.json`` exists; finished runs are skipped, so an
+interrupted sweep resumes where it stopped, and a run that was interrupted half-way (no
+``metrics.json``) is done again from the start. ``force`` reruns finished runs too (their files
+are replaced). The runner never deletes anything outside the run directories it owns; a
+directory that holds another recipe's runs is refused.
+
+Per kind:
+
+* ``trials`` — :func:`nrtool.experiments.trial.replay_trial` into the run directory (it writes
+  ``metrics.json`` last);
+* ``snn`` — the recording is binned into event images (one per frame for emulated recordings,
+  else fixed windows), each eroded, resized, presented to the C-SNN with state carried over
+  (``algorithms.md`` §6.4), decoded and turned into φ; per-presentation arrays go to
+  ``steps.npz`` and the means to ``metrics.json``. This repeats the wiring of ``nrtool snn``
+  (:mod:`nrtool.cli.snn`), which lives in the CLI layer the runner may not import;
+* ``emulate`` — :func:`nrtool.emulate.job.emulate_file` into ``events.h5``; event counts and
+  rates go to ``metrics.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+import traceback
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from nrtool.errors import NrtoolError, ReaderError, RecipeError
+from nrtool.experiments.manifest import (
+    MANIFEST,
+    RENDERER,
+    RunManifest,
+    read_manifest,
+    write_json_atomic,
+    write_manifest,
+)
+from nrtool.experiments.recipe import (
+    Recipe,
+    RunSpec,
+    canonical_recipe,
+    emulate_stage_config,
+    expand_recipe,
+    recipe_hash,
+    snn_stage_config,
+)
+
+__all__ = [
+    "METRICS",
+    "RecipePlan",
+    "RecipeResult",
+    "RunOutcome",
+    "RunTask",
+    "default_out_dir",
+    "execute_run",
+    "is_finished",
+    "plan_recipe",
+    "run_recipe",
+]
+
+METRICS = "metrics.json"
+LOG = "log.txt"
+#: metrics shown in the closing summary, per kind
+SUMMARY_KEYS: dict[str, tuple[str, ...]] = {
+    "trials": ("S", "N_collisions", "T", "l_Y", "d_G"),
+    "snn": ("presentations", "obstacle_points_mean", "output_spikes_mean", "phi_ee_norm_mean"),
+    "emulate": ("n_events", "events_per_s", "on_fraction"),
+}
+
+Status = Literal["done", "skipped", "failed"]
+
+
+@dataclass(frozen=True, slots=True)
+class RunTask:
+    """What a worker needs for one run (picklable)."""
+
+    spec: RunSpec
+    run_dir: str
+    recipe_name: str
+    recipe_hash: str
+    engine: str
+    jobs: int
+
+
+@dataclass(frozen=True, slots=True)
+class RunOutcome:
+    """The result of one run.
+
+    Attributes:
+        run_id: the run's content hash.
+        label: its readable name.
+        index: position in the expansion.
+        status: ``done`` (ran now), ``skipped`` (already finished) or ``failed``.
+        wall_s: wall time of this attempt [s] (the recorded one for skipped runs).
+        summary: a few metrics (:data:`SUMMARY_KEYS`).
+        error: the one-line error of a failed run.
+        run_dir: the run's directory.
+    """
+
+    run_id: str
+    label: str
+    index: int
+    status: Status
+    wall_s: float
+    summary: dict[str, Any] = field(default_factory=dict)
+    error: str | None = None
+    run_dir: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class RecipePlan:
+    """A recipe resolved into its directory and runs."""
+
+    recipe: Recipe
+    recipe_hash: str
+    out_dir: Path
+    runs: list[RunSpec]
+
+    def run_dir(self, spec: RunSpec) -> Path:
+        """Sub-directory of one run."""
+        return self.out_dir / spec.dirname
+
+    def finished(self) -> list[bool]:
+        """Whether each run already has its ``metrics.json``."""
+        return [is_finished(self.run_dir(s)) for s in self.runs]
+
+
+@dataclass(frozen=True, slots=True)
+class RecipeResult:
+    """What :func:`run_recipe` did."""
+
+    plan: RecipePlan
+    outcomes: list[RunOutcome]
+    wall_s: float
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Runs per status."""
+        out = {"done": 0, "skipped": 0, "failed": 0}
+        for o in self.outcomes:
+            out[o.status] += 1
+        return out
+
+
+def is_finished(run_dir: Path) -> bool:
+    """A run is finished when its ``metrics.json`` exists (it is written last)."""
+    return (run_dir / METRICS).is_file()
+
+
+def default_out_dir(recipe: Recipe, digest: str, root: Path | None = None) -> Path:
+    """``reports/runs/<name>/<hash>`` (relative to the current directory by default)."""
+    return (root if root is not None else Path("reports") / "runs") / recipe.name / digest
+
+
+def plan_recipe(
+    recipe: Recipe, out_dir: Path | None = None, *, root: Path | None = None
+) -> RecipePlan:
+    """Validate and expand a recipe and choose its directory (nothing is written).
+
+    Raises:
+        RecipeError: a bad recipe (names the key).
+    """
+    runs = expand_recipe(recipe)
+    digest = recipe_hash(recipe)
+    out = out_dir if out_dir is not None else default_out_dir(recipe, digest, root)
+    return RecipePlan(recipe, digest, out, runs)
+
+
+def _check_out_dir(plan: RecipePlan) -> None:
+    out = plan.out_dir
+    if out.exists() and not out.is_dir():
+        msg = f"-o {out}: exists and is not a directory"
+        raise RecipeError(msg)
+    mpath = out / MANIFEST
+    if mpath.exists():
+        try:
+            m = read_manifest(mpath)
+        except ReaderError as err:
+            msg = (
+                f"{out}: holds a manifest.json that is not a recipe manifest ({err}); "
+                "choose another directory"
+            )
+            raise RecipeError(msg) from None
+        if m.scope != "recipe" or m.recipe_hash != plan.recipe_hash:
+            msg = (
+                f"{out}: holds the runs of another recipe ({m.recipe_name}, hash {m.recipe_hash}); "
+                "choose another directory (nothing was changed)"
+            )
+            raise RecipeError(msg)
+    elif out.exists() and any(out.iterdir()):
+        msg = (
+            f"-o {out}: is not empty and holds no recipe manifest; choose an empty or new directory"
+        )
+        raise RecipeError(msg)
+
+
+def run_recipe(
+    recipe: Recipe,
+    *,
+    out_dir: Path | None = None,
+    root: Path | None = None,
+    jobs: int = 1,
+    engine: str = "local",
+    force: bool = False,
+    on_plan: Callable[[RecipePlan, int], None] | None = None,
+    on_run: Callable[[RunOutcome], None] | None = None,
+) -> RecipeResult:
+    """Run every unfinished run of a recipe (module docstring).
+
+    Args:
+        recipe: the recipe.
+        out_dir: the recipe directory (default ``reports/runs/<name>/<hash>``).
+        root: parent of the default directory (default ``reports/runs``).
+        jobs: parallel workers.
+        engine: ``local`` or ``ray``.
+        force: rerun finished runs too.
+        on_plan: called with the plan and the number of runs to do, before any runs.
+        on_run: called after every run (skipped runs included).
+
+    Returns:
+        Outcomes in expansion order.
+
+    Raises:
+        RecipeError: a bad recipe or an output directory of another recipe.
+        MissingDependencyError: ``engine="ray"`` without the ``distributed`` extra.
+    """
+    from nrtool.experiments.parallel import check_engine, execute
+
+    t0 = time.perf_counter()
+    check_engine(engine, jobs)
+    plan = plan_recipe(recipe, out_dir, root=root)
+    _check_out_dir(plan)
+    out = plan.out_dir
+    out.mkdir(parents=True, exist_ok=True)
+    canon = canonical_recipe(recipe)
+    write_json_atomic(out / "recipe.json", canon)
+    manifest = RunManifest(
+        scope="recipe",
+        recipe_name=recipe.name,
+        recipe_hash=plan.recipe_hash,
+        recipe=canon,
+        recipe_source=recipe.source,
+        kind=recipe.kind,
+        seeds={"seed": recipe.seed},
+        runs=[s.dirname for s in plan.runs],
+        renderer=RENDERER if recipe.kind == "trials" else None,
+        engine=engine,
+        jobs=jobs,
+        description=recipe.description,
+    )
+    write_manifest(out, manifest)
+    outcomes: dict[str, RunOutcome] = {}
+    tasks: list[RunTask] = []
+    for spec, done in zip(plan.runs, plan.finished(), strict=True):
+        if done and not force:
+            outcomes[spec.run_id] = _skipped(spec, plan.run_dir(spec))
+        else:
+            tasks.append(
+                RunTask(spec, str(plan.run_dir(spec)), recipe.name, plan.recipe_hash, engine, jobs)
+            )
+    if on_plan is not None:
+        on_plan(plan, len(tasks))
+    for spec in plan.runs:
+        if spec.run_id in outcomes and on_run is not None:
+            on_run(outcomes[spec.run_id])
+    status: Literal["finished", "failed"] = "failed"
+    try:
+        for res in execute(execute_run, tasks, jobs=jobs, engine=engine):
+            outcomes[res.run_id] = res
+            if on_run is not None:
+                on_run(res)
+        status = "finished"
+    finally:
+        ordered = [outcomes[s.run_id] for s in plan.runs if s.run_id in outcomes]
+        counts = {"done": 0, "skipped": 0, "failed": 0}
+        for o in ordered:
+            counts[o.status] += 1
+        counts["pending"] = len(plan.runs) - len(ordered)
+        if counts["failed"]:
+            status = "failed"
+        write_manifest(out, manifest.finish(status, time.perf_counter() - t0, counts=counts))
+    return RecipeResult(plan, ordered, time.perf_counter() - t0)
+
+
+def _summary(kind: str, doc: Mapping[str, Any]) -> dict[str, Any]:
+    m = doc.get("metrics", {})
+    return {k: m[k] for k in SUMMARY_KEYS.get(kind, ()) if k in m}
+
+
+def _skipped(spec: RunSpec, run_dir: Path) -> RunOutcome:
+    try:
+        doc = json.loads((run_dir / METRICS).read_text())
+    except (OSError, json.JSONDecodeError):
+        doc = {}
+    wall = float(doc.get("wall_s", 0.0) or 0.0)
+    return RunOutcome(
+        spec.run_id, spec.label, spec.index, "skipped", wall, _summary(spec.kind, doc), None,
+        str(run_dir),
+    )  # fmt: skip
+
+
+# --------------------------------------------------------------------------- one run
+
+
+def _seeds(spec: RunSpec) -> dict[str, Any]:
+    seeds: dict[str, Any] = {"seed": spec.seed}
+    vals = spec.param_values()
+    if "snn.weight_seed" in vals:
+        seeds["weight_seed"] = vals["snn.weight_seed"]
+    elif spec.kind in ("snn",) or (spec.kind == "trials" and spec.options.get("feedback") == "snn"):
+        try:
+            if spec.kind == "snn":
+                seeds["weight_seed"] = int(
+                    snn_stage_config(spec.params, spec.overrides).snn.weight_seed
+                )
+            else:
+                from nrtool.experiments.params import resolve_params
+
+                seeds["weight_seed"] = int(
+                    resolve_params(spec.params, spec.overrides).feedback.snn.weight_seed
+                )
+        except NrtoolError:
+            pass
+    return seeds
+
+
+def execute_run(task: RunTask) -> RunOutcome:
+    """Run one task into its directory (the worker function of every engine).
+
+    Errors of the run are caught, logged to ``log.txt`` and the manifest, and returned as a
+    ``failed`` outcome, so the other runs go on.
+    """
+    spec = task.spec
+    run_dir = Path(task.run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / METRICS).unlink(missing_ok=True)  # a forced rerun: the marker goes first
+    for stale in run_dir.glob(".*.tmp"):
+        stale.unlink(missing_ok=True)
+    manifest = RunManifest(
+        scope="run",
+        recipe_name=task.recipe_name,
+        recipe_hash=task.recipe_hash,
+        run_id=spec.run_id,
+        label=spec.label,
+        kind=spec.kind,
+        params={
+            "axes": spec.axes,
+            "options": spec.options,
+            "params": spec.params,
+            "overrides": list(spec.overrides),
+            "values": spec.param_values(),
+        },
+        seeds=_seeds(spec),
+        inputs=spec.inputs,
+        renderer=RENDERER if spec.kind == "trials" else None,
+        engine=task.engine,
+        jobs=task.jobs,
+        index=spec.index,
+    )
+    write_manifest(run_dir, manifest)
+    log = [f"{manifest.started_at} start run {spec.run_id} ({spec.label or 'single run'})"]
+    log.append(f"overrides: {' '.join(spec.overrides) or '-'}; seed {spec.seed}")
+    t0 = time.perf_counter()
+    try:
+        doc, stages = _KINDS[spec.kind](spec, run_dir)
+    except KeyboardInterrupt:
+        raise
+    except Exception as err:
+        wall = time.perf_counter() - t0
+        message = f"{type(err).__name__}: {err}" if not isinstance(err, NrtoolError) else str(err)
+        log.append(traceback.format_exc())
+        log.append(f"failed after {wall:.2f} s: {message}")
+        _write_log(run_dir, log)
+        write_manifest(run_dir, manifest.finish("failed", wall, error=message))
+        return RunOutcome(
+            spec.run_id, spec.label, spec.index, "failed", wall, {}, message, str(run_dir)
+        )
+    wall = time.perf_counter() - t0
+    log.append(f"finished in {wall:.2f} s")
+    _write_log(run_dir, log)
+    write_manifest(run_dir, manifest.finish("finished", wall, stages))
+    return RunOutcome(
+        spec.run_id, spec.label, spec.index, "done", wall, _summary(spec.kind, doc), None,
+        str(run_dir),
+    )  # fmt: skip
+
+
+def _write_log(run_dir: Path, lines: Sequence[str]) -> None:
+    tmp = run_dir / f".{LOG}.{os.getpid()}.tmp"
+    tmp.write_text("\n".join(lines).rstrip("\n") + "\n")
+    tmp.replace(run_dir / LOG)
+
+
+def _stage_totals(compute: Mapping[str, Any]) -> dict[str, float]:
+    return {
+        k: float(v["total_s"])
+        for k, v in compute.items()
+        if isinstance(v, Mapping) and "total_s" in v and k != "perception"
+    }
+
+
+def _run_trials(spec: RunSpec, run_dir: Path) -> tuple[dict[str, Any], dict[str, float]]:
+    from nrtool.experiments.scenarios import get_scenario, load_scenarios_toml
+    from nrtool.experiments.trial import replay_trial
+
+    o = spec.options
+    custom = load_scenarios_toml(o["scenarios_file"]) if o.get("scenarios_file") else ()
+    sc = get_scenario(str(o["scenario"]), custom)
+    doc = replay_trial(
+        sc, run_dir, feedback=str(o["feedback"]), seed=spec.seed, overrides=spec.overrides,
+        params=spec.params, plot=bool(o.get("plot", False)), record=bool(o.get("record", False)),
+        force=True,
+    )  # fmt: skip
+    stages = _stage_totals(doc.get("compute_times", {}))
+    stages["trial"] = float(doc.get("wall_s", 0.0))
+    return doc, stages
+
+
+def _bin(
+    events: Any, window_us: int | None, frame_times: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Event images of fixed windows, or one per frame time (window ``(t_{k−1}, t_k]``)."""
+    from nrtool.transforms.event_image import event_images_from_events
+
+    if window_us is not None:
+        t0 = int(events.t[0])
+        n = max(1, -(-(int(events.t[-1]) - t0 + 1) // window_us))
+        edges = t0 + np.arange(n + 1, dtype=np.int64) * window_us
+        ts = edges[1:]
+    else:
+        ts = np.unique(frame_times if frame_times is not None else events.t).astype(np.int64)
+        # (t_{k-1}, t_k] as the half-open [t_{k-1} + 1, t_k + 1)
+        edges = np.concatenate([[ts[0] - 1], ts]).astype(np.int64) + 1
+    stack = event_images_from_events(events, edges)
+    counts = np.diff(np.searchsorted(events.t, edges, side="left")).astype(np.int64)
+    t_img = np.asarray(stack.t, np.int64) if window_us is not None else ts
+    return np.asarray(stack.images), t_img, counts
+
+
+def _parse_window(text: str) -> int:
+    import re
+
+    m = re.match(r"^\s*([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*(us|µs|ms|s)\s*$", text)
+    if not m:
+        msg = f"[offline] window {text!r}: expected a duration with a unit, e.g. 33ms"
+        raise RecipeError(msg)
+    us = round(float(m.group(1)) * {"us": 1.0, "µs": 1.0, "ms": 1e3, "s": 1e6}[m.group(2)])
+    if us <= 0:
+        msg = f"[offline] window {text!r}: must be at least 1 µs"
+        raise RecipeError(msg)
+    return int(us)
+
+
+def _run_snn(spec: RunSpec, run_dir: Path) -> tuple[dict[str, Any], dict[str, float]]:
+    from nrtool.core.seeding import stage_rng
+    from nrtool.decode import DECODERS, AvoidanceDecoder
+    from nrtool.io import open_recording
+    from nrtool.snn.runner import SnnRunner, preprocess
+
+    t0 = time.perf_counter()
+    cfg = snn_stage_config(spec.params, spec.overrides)
+    scfg, dcfg = cfg.snn, cfg.decode
+    o = spec.options
+    path = Path(o["input"])
+    with open_recording(path) as rec:
+        if not rec.streams_of("events"):
+            msg = f"{path}: the recording has no event stream"
+            raise ReaderError(msg)
+        events = rec.read_events()
+        emulated = "method" in dict(rec.metadata)
+        frame_t = None
+        if rec.streams_of("frames"):
+            parts = [fs.t for fs in rec.frames()]
+            frame_t = np.concatenate(parts) if parts else None
+    if len(events) == 0:
+        msg = f"{path}: no events to present"
+        raise ReaderError(msg)
+    frames = o.get("frames")
+    window = o.get("window")
+    use_frames = bool(frames) if frames is not None else (emulated and window is None)
+    window_us = None if use_frames else _parse_window(window or "33ms")
+    ft = None
+    if use_frames and frame_t is not None and len(frame_t):
+        ft = np.unique(frame_t)
+        # frame 0 has no predecessor in emulated data: nothing was emulated for it
+        if len(ft) > 1 and int(events.t[0]) > int(ft[0]):
+            ft = ft[1:]
+    images, t_us, n_ev = _bin(events, window_us, ft)
+    t1 = time.perf_counter()
+    runner = SnnRunner(scfg)
+    decoder = DECODERS.get(dcfg.decoder)
+    rng = stage_rng(spec.seed, "snn", "poisson")
+    dec_rng = stage_rng(spec.seed, "decode", dcfg.decoder)
+    pf = AvoidanceDecoder(dcfg.pf)
+    n = len(images)
+    cols: dict[str, Any] = {
+        "t_us": t_us,
+        "n_input_events": n_ev,
+        "n_active_pixels": np.zeros(n, np.int64),
+        "output_spikes": np.zeros(n, np.int64),
+        "spikes_all": np.zeros(n, np.int64),
+        "obstacle_points": np.zeros(n, np.int64),
+        "synops": np.zeros(n, np.int64),
+        "phi_img": np.zeros((n, 2)),
+        "phi_ee": np.zeros((n, 3)),
+        "snn_ms": np.zeros(n),
+        "decode_ms": np.zeros(n),
+    }
+    t_snn = t_dec = 0.0
+    for k in range(n):
+        a = time.perf_counter()
+        img = preprocess(images[k], scfg)
+        r = runner.step(img, rng, t_us=int(t_us[k]), n_events=int(n_ev[k]), preprocessed=True)
+        b = time.perf_counter()
+        om = decoder(r, dcfg, dec_rng)
+        st = pf.update(om.mask, om.weight if dcfg.weight_by_activation else None)
+        c = time.perf_counter()
+        t_snn += b - a
+        t_dec += c - b
+        cols["n_active_pixels"][k] = int(np.count_nonzero(img))
+        cols["output_spikes"][k] = int(r.output.sum())
+        cols["spikes_all"][k] = int(np.asarray(r.layer_counts)[1:].sum())
+        cols["obstacle_points"][k] = int(np.count_nonzero(om.mask))
+        cols["synops"][k] = int(r.synops)
+        cols["phi_img"][k] = np.asarray(st.phi_img_avg, np.float64)[:2]
+        cols["phi_ee"][k] = np.asarray(st.phi_ee, np.float64)[:3]
+        cols["snn_ms"][k] = (b - a) * 1e3
+        cols["decode_ms"][k] = (c - b) * 1e3
+    t2 = time.perf_counter()
+    tmp = run_dir / f".steps.{os.getpid()}.tmp"
+    with tmp.open("wb") as fh:
+        np.savez(fh, **cols)
+    tmp.replace(run_dir / "steps.npz")
+    phi_norm = np.linalg.norm(cols["phi_ee"], axis=1)
+    metrics = {
+        "presentations": n,
+        "input_events_mean": float(n_ev.mean()),
+        "active_pixels_mean": float(cols["n_active_pixels"].mean()),
+        "output_spikes_mean": float(cols["output_spikes"].mean()),
+        "spikes_all_mean": float(cols["spikes_all"].mean()),
+        "synops_mean": float(cols["synops"].mean()),
+        "obstacle_points_mean": float(cols["obstacle_points"].mean()),
+        "obstacle_frac": float(np.mean(cols["obstacle_points"] > 0)),
+        "phi_ee_norm_mean": float(phi_norm.mean()),
+        "phi_ee_norm_max": float(phi_norm.max()),
+        "phi_u_mean": float(cols["phi_img"][:, 0].mean()),
+        "phi_v_mean": float(cols["phi_img"][:, 1].mean()),
+        "snn_ms_median": float(np.median(cols["snn_ms"])),
+    }
+    compute = {
+        "read": {"total_s": t1 - t0, "calls": 1, "mean_s": t1 - t0},
+        "snn": {"total_s": t_snn, "calls": n, "mean_s": t_snn / n},
+        "decode": {"total_s": t_dec, "calls": n, "mean_s": t_dec / n},
+        "perception": {"total_s": t_snn + t_dec, "calls": n, "mean_s": (t_snn + t_dec) / n},
+    }
+    doc = {
+        "kind": "snn",
+        "input": str(path),
+        "seed": spec.seed,
+        "decoder": dcfg.decoder,
+        "weight_seed": int(scfg.weight_seed),
+        "backend": runner.backend.name,
+        "mode": "frames" if window_us is None else "window",
+        "window_us": int(window_us or 0),
+        "metrics": metrics,
+        "compute_times": compute,
+        "wall_s": t2 - t0,
+        "config": cfg.model_dump(mode="json"),
+    }
+    write_json_atomic(run_dir / METRICS, doc)
+    return doc, {"read": t1 - t0, "snn": t_snn, "decode": t_dec}
+
+
+def _run_emulate(spec: RunSpec, run_dir: Path) -> tuple[dict[str, Any], dict[str, float]]:
+    from nrtool.core.geometry import parse_size
+    from nrtool.emulate.job import emulate_file
+
+    o = spec.options
+    method, emu = emulate_stage_config(spec.params, spec.overrides)
+    out = run_dir / "events.h5"
+    s = emulate_file(
+        o["input"], out, method=method, params=emu, erosion=int(o.get("erosion", 0)),
+        size=parse_size(o["size"]) if o.get("size") else None, start_s=o.get("start_s"),
+        stop_s=o.get("stop_s"), fps=o.get("fps"), seed=spec.seed,
+    )  # fmt: skip
+    if not o.get("keep_events", True):
+        out.unlink(missing_ok=True)
+    px = s.output_size.width * s.output_size.height
+    metrics = {
+        "n_frames": s.n_frames,
+        "n_images": s.n_images,
+        "n_events": s.n_events,
+        "n_on": s.n_on,
+        "n_off": s.n_off,
+        "on_fraction": s.n_on / s.n_events if s.n_events else float("nan"),
+        "events_per_s": s.events_per_s,
+        "events_per_image": s.n_events / s.n_images if s.n_images else 0.0,
+        "active_fraction_mean": s.n_events / (s.n_images * px) if s.n_images and px else 0.0,
+        "duration_s": s.duration_s,
+    }
+    compute = {
+        "emulate": {
+            "total_s": s.wall_s,
+            "calls": s.n_frames,
+            "mean_s": s.wall_s / s.n_frames if s.n_frames else 0.0,
+        }
+    }
+    doc = {
+        "kind": "emulate",
+        "input": str(o["input"]),
+        "method": s.method,
+        "params": emu,
+        "seed": spec.seed,
+        "output": "events.h5" if o.get("keep_events", True) else None,
+        "metrics": metrics,
+        "compute_times": compute,
+        "wall_s": s.wall_s,
+    }
+    write_json_atomic(run_dir / METRICS, doc)
+    return doc, {"emulate": s.wall_s}
+
+
+_KINDS: dict[str, Callable[[RunSpec, Path], tuple[dict[str, Any], dict[str, float]]]] = {
+    "trials": _run_trials,
+    "snn": _run_snn,
+    "emulate": _run_emulate,
+}
