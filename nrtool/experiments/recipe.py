@@ -547,7 +547,9 @@ def _validate_params(ctx: _Context, values: Mapping[str, Any], options: StageCon
         resolve_params(ctx.params_path, items)
         return
     if kind == "snn":
-        model = _snn_model()
+        from nrtool.experiments.offline_snn import snn_run_model
+
+        model = snn_run_model()
         base = {k: v for k, v in ctx.base_params.items() if k in ("snn", "decode")}
         cfg: Any = build_config(model, base, items)
         from nrtool.decode import DECODERS
@@ -569,27 +571,15 @@ def _validate_params(ctx: _Context, values: Mapping[str, Any], options: StageCon
     _ = options
 
 
-@cache
-def _snn_model() -> type[StageConfig]:
-    from nrtool.decode.config import DecodeConfig
-    from nrtool.snn.config import SnnConfig
-
-    class OfflineSnnConfig(StageConfig):
-        """Stage parameters of kind ``snn``: ``snn.*`` and ``decode.*``."""
-
-        snn: SnnConfig = SnnConfig()
-        decode: DecodeConfig = DecodeConfig()
-
-    return OfflineSnnConfig
-
-
 def snn_stage_config(params: str | None, overrides: Sequence[str]) -> Any:
     """Build the ``snn``/``decode`` config of a run of kind ``snn``."""
     from nrtool.core.config import build_config
     from nrtool.experiments.params import load_params
 
     base = {k: v for k, v in load_params(params).items() if k in ("snn", "decode")}
-    return build_config(_snn_model(), base, list(overrides))
+    from nrtool.experiments.offline_snn import snn_run_model
+
+    return build_config(snn_run_model(), base, list(overrides))
 
 
 def emulate_stage_config(

@@ -433,116 +433,36 @@ def _run_trials(spec: RunSpec, run_dir: Path) -> tuple[dict[str, Any], dict[str,
     return doc, stages
 
 
-def _bin(
-    events: Any, window_us: int | None, frame_times: np.ndarray | None
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Event images of fixed windows, or one per frame time (window ``(t_{k−1}, t_k]``)."""
-    from nrtool.transforms.event_image import event_images_from_events
-
-    if window_us is not None:
-        t0 = int(events.t[0])
-        n = max(1, -(-(int(events.t[-1]) - t0 + 1) // window_us))
-        edges = t0 + np.arange(n + 1, dtype=np.int64) * window_us
-        ts = edges[1:]
-    else:
-        ts = np.unique(frame_times if frame_times is not None else events.t).astype(np.int64)
-        # (t_{k-1}, t_k] as the half-open [t_{k-1} + 1, t_k + 1)
-        edges = np.concatenate([[ts[0] - 1], ts]).astype(np.int64) + 1
-    stack = event_images_from_events(events, edges)
-    counts = np.diff(np.searchsorted(events.t, edges, side="left")).astype(np.int64)
-    t_img = np.asarray(stack.t, np.int64) if window_us is not None else ts
-    return np.asarray(stack.images), t_img, counts
-
-
-def _parse_window(text: str) -> int:
-    import re
-
-    m = re.match(r"^\s*([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*(us|µs|ms|s)\s*$", text)
-    if not m:
-        msg = f"[offline] window {text!r}: expected a duration with a unit, e.g. 33ms"
-        raise RecipeError(msg)
-    us = round(float(m.group(1)) * {"us": 1.0, "µs": 1.0, "ms": 1e3, "s": 1e6}[m.group(2)])
-    if us <= 0:
-        msg = f"[offline] window {text!r}: must be at least 1 µs"
-        raise RecipeError(msg)
-    return int(us)
-
-
 def _run_snn(spec: RunSpec, run_dir: Path) -> tuple[dict[str, Any], dict[str, float]]:
-    from nrtool.core.seeding import stage_rng
-    from nrtool.decode import DECODERS, AvoidanceDecoder
-    from nrtool.io import open_recording
-    from nrtool.snn.runner import SnnRunner, preprocess
+    from nrtool.experiments.offline_snn import load_snn_input, run_offline_snn
 
     t0 = time.perf_counter()
     cfg = snn_stage_config(spec.params, spec.overrides)
-    scfg, dcfg = cfg.snn, cfg.decode
     o = spec.options
     path = Path(o["input"])
-    with open_recording(path) as rec:
-        if not rec.streams_of("events"):
-            msg = f"{path}: the recording has no event stream"
-            raise ReaderError(msg)
-        events = rec.read_events()
-        emulated = "method" in dict(rec.metadata)
-        frame_t = None
-        if rec.streams_of("frames"):
-            parts = [fs.t for fs in rec.frames()]
-            frame_t = np.concatenate(parts) if parts else None
-    if len(events) == 0:
-        msg = f"{path}: no events to present"
-        raise ReaderError(msg)
     frames = o.get("frames")
-    window = o.get("window")
-    use_frames = bool(frames) if frames is not None else (emulated and window is None)
-    window_us = None if use_frames else _parse_window(window or "33ms")
-    ft = None
-    if use_frames and frame_t is not None and len(frame_t):
-        ft = np.unique(frame_t)
-        # frame 0 has no predecessor in emulated data: nothing was emulated for it
-        if len(ft) > 1 and int(events.t[0]) > int(ft[0]):
-            ft = ft[1:]
-    images, t_us, n_ev = _bin(events, window_us, ft)
+    data = load_snn_input(
+        path, frames=None if frames is None else bool(frames), window=o.get("window")
+    )
     t1 = time.perf_counter()
-    runner = SnnRunner(scfg)
-    decoder = DECODERS.get(dcfg.decoder)
-    rng = stage_rng(spec.seed, "snn", "poisson")
-    dec_rng = stage_rng(spec.seed, "decode", dcfg.decoder)
-    pf = AvoidanceDecoder(dcfg.pf)
-    n = len(images)
+    res = run_offline_snn(data, cfg, spec.seed)
+    st = res.steps
+    n = len(res)
     cols: dict[str, Any] = {
-        "t_us": t_us,
-        "n_input_events": n_ev,
-        "n_active_pixels": np.zeros(n, np.int64),
-        "output_spikes": np.zeros(n, np.int64),
-        "spikes_all": np.zeros(n, np.int64),
-        "obstacle_points": np.zeros(n, np.int64),
-        "synops": np.zeros(n, np.int64),
-        "phi_img": np.zeros((n, 2)),
-        "phi_ee": np.zeros((n, 3)),
-        "snn_ms": np.zeros(n),
-        "decode_ms": np.zeros(n),
+        "t_us": st["t_us"],
+        "n_input_events": st["n_input_events"],
+        "n_active_pixels": st["n_active_pixels"],
+        "output_spikes": st["output_spikes"].reshape(n, -1).sum(axis=1),
+        "spikes_all": st["layer_counts"][:, 1:].sum(axis=1),
+        "obstacle_points": st["obstacle_mask"].reshape(n, -1).sum(axis=1),
+        "synops": st["synops"],
+        "phi_img": np.asarray(st["phi_img"], np.float64)[:, :2],
+        "phi_ee": np.asarray(st["phi_ee"], np.float64)[:, :3],
+        "snn_ms": st["snn_ms"],
+        "decode_ms": st["decode_ms"],
     }
-    t_snn = t_dec = 0.0
-    for k in range(n):
-        a = time.perf_counter()
-        img = preprocess(images[k], scfg)
-        r = runner.step(img, rng, t_us=int(t_us[k]), n_events=int(n_ev[k]), preprocessed=True)
-        b = time.perf_counter()
-        om = decoder(r, dcfg, dec_rng)
-        st = pf.update(om.mask, om.weight if dcfg.weight_by_activation else None)
-        c = time.perf_counter()
-        t_snn += b - a
-        t_dec += c - b
-        cols["n_active_pixels"][k] = int(np.count_nonzero(img))
-        cols["output_spikes"][k] = int(r.output.sum())
-        cols["spikes_all"][k] = int(np.asarray(r.layer_counts)[1:].sum())
-        cols["obstacle_points"][k] = int(np.count_nonzero(om.mask))
-        cols["synops"][k] = int(r.synops)
-        cols["phi_img"][k] = np.asarray(st.phi_img_avg, np.float64)[:2]
-        cols["phi_ee"][k] = np.asarray(st.phi_ee, np.float64)[:3]
-        cols["snn_ms"][k] = (b - a) * 1e3
-        cols["decode_ms"][k] = (c - b) * 1e3
+    t_snn = float(cols["snn_ms"].sum()) / 1e3
+    t_dec = float(cols["decode_ms"].sum()) / 1e3
     t2 = time.perf_counter()
     tmp = run_dir / f".steps.{os.getpid()}.tmp"
     with tmp.open("wb") as fh:
@@ -551,7 +471,7 @@ def _run_snn(spec: RunSpec, run_dir: Path) -> tuple[dict[str, Any], dict[str, fl
     phi_norm = np.linalg.norm(cols["phi_ee"], axis=1)
     metrics = {
         "presentations": n,
-        "input_events_mean": float(n_ev.mean()),
+        "input_events_mean": float(cols["n_input_events"].mean()),
         "active_pixels_mean": float(cols["n_active_pixels"].mean()),
         "output_spikes_mean": float(cols["output_spikes"].mean()),
         "spikes_all_mean": float(cols["spikes_all"].mean()),
@@ -574,11 +494,11 @@ def _run_snn(spec: RunSpec, run_dir: Path) -> tuple[dict[str, Any], dict[str, fl
         "kind": "snn",
         "input": str(path),
         "seed": spec.seed,
-        "decoder": dcfg.decoder,
-        "weight_seed": int(scfg.weight_seed),
-        "backend": runner.backend.name,
-        "mode": "frames" if window_us is None else "window",
-        "window_us": int(window_us or 0),
+        "decoder": cfg.decode.decoder,
+        "weight_seed": int(cfg.snn.weight_seed),
+        "backend": res.backend,
+        "mode": data.mode,
+        "window_us": int(data.window_us or 0),
         "metrics": metrics,
         "compute_times": compute,
         "wall_s": t2 - t0,

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from nrtool.cli import main
-from nrtool.cli.snn import bin_events, parse_duration_us
+from nrtool.experiments.offline_snn import bin_events, parse_duration_us
 from nrtool.core.events import EventArray
 from nrtool.core.geometry import SensorGeometry
 from nrtool.errors import ConfigError
