@@ -9,7 +9,11 @@ A parameter set is a nested mapping with the same keys as ``--set``: the top-lev
 ``default`` is the spec's defaults (``algorithms.md`` §11). ``tuned_task1`` is the set tuned on
 the **tuning** scenarios 1–3 only (as the paper did), recorded in ``recipes/tuned_task1.toml``
 (the test suite checks that the file and this table agree). How it was found is in that file's
-comments and in the fidelity report.
+comments and in the fidelity report. ``tuned_task1_v2`` is ``tuned_task1`` plus a radius of
+influence p₀ = 20 cells, re-tuned on scenarios 1–3 (validation 4 and 6 as a check) after the
+scene lighting was calibrated for M1 visibility (:mod:`nrtool.sim.scenes`); it is recorded in
+``recipes/tuned_task1_v2.toml``. Both sets are meant for the current (sun) lighting; the
+earlier ``tuned_task1`` numbers in the report were measured under the old lighting.
 """
 
 from __future__ import annotations
@@ -31,6 +35,11 @@ PARAMETER_SETS: dict[str, dict[str, Any]] = {
         "emulate": {"theta": 30.0},
         "snn": {"erosion": 0},
         "decode": {"t_act": 0.3, "pf": {"c_delta": 1000.0, "phi_max": 150.0}},
+    },
+    "tuned_task1_v2": {
+        "emulate": {"theta": 30.0},
+        "snn": {"erosion": 0},
+        "decode": {"t_act": 0.3, "pf": {"c_delta": 1000.0, "phi_max": 150.0, "p0": 20.0}},
     },
 }
 

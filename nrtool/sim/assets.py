@@ -198,7 +198,8 @@ def _cracker() -> NDArray[np.uint8]:
 
 TEXTURES: dict[str, Callable[[], NDArray[np.uint8]]] = {
     "floor_grey": lambda: _flat((0.55, 0.55, 0.56), 0.03, 64, 1),
-    "sky": lambda: _flat((0.72, 0.73, 0.76)),
+    # ≈ Gazebo's grey background once lit by the sun at n·l ≈ 0.51 (nrtool.sim.scenes._empty)
+    "sky": lambda: _flat((0.98, 0.99, 1.0)),
     "carpet": lambda: _flat((0.30, 0.33, 0.40), 0.08, 32, 2),
     "plaster": lambda: _flat((0.86, 0.83, 0.76), 0.02, 64, 4),
     "wood": lambda: _wood(5),

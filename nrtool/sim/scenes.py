@@ -10,9 +10,34 @@ shape with the collision *response* disabled (filter group/mask 0, §3); overlap
 
 Backgrounds (the paper's Appendix A): ``empty`` (grey floor, grey backdrop), ``office`` (carpet,
 plaster walls, desks with monitors, bookshelf, bright window), ``store`` (bright bookstore: tiled
-floor, five bookshelves of coloured spines, boxes; ambient 0.8 / diffuse 0.5) and ``kitchen``
-(dim: tiled walls and floor, wooden counter, dark worktop, wall cabinets, fridge; ambient 0.22 /
-diffuse 0.3, warm light (1, 0.85, 0.65)). ``bookstore`` is an alias of ``store``.
+floor, five bookshelves of coloured spines, boxes) and ``kitchen``
+(dim: tiled walls and floor, wooden counter, dark worktop, wall cabinets, fridge; warm light
+(1, 0.85, 0.65)). ``bookstore`` is an alias of ``store``.
+
+Lighting calibration (deviation from ``simulation.md`` §7.2's coefficients, measured in
+``reports/fidelity/NOTE.md``): M1 (``algorithms.md`` §2.2) fires only where **all three**
+channels change by more than θ **with the same sign**. An obstacle is therefore visible only if
+it is darker (or brighter) than what it occludes in R, G *and* B. A red or brick obstacle is
+always darker in G and B than a grey/beige background, so it needs a darker R too; a
+camera-facing lit red face (R ≈ 220 vs ≈ 100–180 behind it) gives opposite-sign channel changes
+and no event at all, which is why front lighting cannot make every colour visible. The spec's
+coefficients (ambient 0.55–0.8 ≫ diffuse 0.3–0.5, light from above/behind) left the obstacle face
+and the floor at nearly the same R, so red obstacles gave 0 events in the empty, office and
+store scenes. nrtool now uses Gazebo's default sun: a directional light from above at ~30° off
+the vertical, from ahead of the robot (``SUN_DIRECTION``, the reverse of Gazebo's
+``-0.5 0.1 -0.9`` travel direction), with Gazebo-like diffuse ≫ ambient (empty/office 0.25 /
+0.9, store 0.3 / 1.0 (bright), kitchen 0.1 / 0.5 warm (dim)). The sunlit floor is then bright
+and every camera-facing obstacle face, which gets ambient light only, is a dark silhouette in
+all three channels: every colour × type gives ≥ 369 M1 events along the Task 1 approach against
+every background at 160×120 (was 0–30 for red in empty/office/store), while the background's
+ego-motion events stay as before (0 / 762 / 2132 / 299 vs 0 / 668 / 2144 / 294). The empty
+scene's sky is a plane rising at 30° from the floor's far edge: it faces the sun and renders
+Gazebo's grey background (≈ 178). A vertical backdrop would face the camera like the obstacles
+and stay dark, which hides obstacles above the horizon.
+Limitation: room walls also face the camera, so obstacles seen against a wall differ from it
+by albedo only (e.g. red vs plaster R 0.85 vs 0.86). A directional light cannot change that.
+The old lighting is in the git history (direction (0.4, −0.3, 1) / (0, 0, 1) in the store;
+ambient / diffuse 0.6/0.35, 0.55/0.4, 0.8/0.5, 0.22/0.3).
 """
 
 from __future__ import annotations
@@ -372,6 +397,11 @@ BackgroundFn = Callable[[SceneBuilder], Background]
 BACKGROUNDS: Registry[BackgroundFn] = Registry("background", group="nrtool.backgrounds")
 
 _ROOM_X = 2.8  # back wall
+#: Direction *towards* the light: Gazebo's default sun (``<direction>-0.5 0.1 -0.9``, the
+#: direction the light travels) reversed, with the robot facing +x (the calibration in the
+#: module docstring).
+SUN_DIRECTION: Vec3 = (0.5, -0.1, 0.9)
+_COS30 = math.cos(math.radians(30.0))
 _ROOM_Y = 1.9  # side walls at ±
 
 
@@ -390,8 +420,16 @@ def _walls(b: SceneBuilder, tex: str, height: float = 2.6) -> list[int]:
 
 @BACKGROUNDS.register("empty")
 def _empty(b: SceneBuilder) -> Background:
-    ids = [_floor(b, "floor_grey"), b.box((9.0, 0.0, 2.0), (0.1, 30.0, 12.0), "sky")]
-    return Background(Lighting(ambient=0.6, diffuse=0.35), ids)
+    # The sky: Gazebo draws an unlit grey background (0.7); a vertical backdrop would face the
+    # camera like the obstacles and so get ambient light only (dark, R ≈ 46), hiding every
+    # obstacle above the horizon. A plane rising at 30° from the floor's far edge faces the sun
+    # (n·l ≈ 0.51), so the sky renders ≈ (177, 179, 181) RGB.
+    centre = (5.0 + 60.0 * _COS30, 0.0, 30.0)  # the plane's near edge on (5, y, 0)
+    sky = b.box(centre, (0.1, 200.0, 120.0), "sky")
+    tilt = pb.getQuaternionFromEuler([0.0, math.radians(60.0), 0.0])
+    pb.resetBasePositionAndOrientation(sky, centre, tilt, physicsClientId=b.cid)
+    ids = [_floor(b, "floor_grey"), sky]
+    return Background(Lighting(direction=SUN_DIRECTION, ambient=0.25, diffuse=0.9), ids)
 
 
 @BACKGROUNDS.register("office")
@@ -408,7 +446,7 @@ def _office(b: SceneBuilder) -> Background:
         ]
         ids.append(b.box((x + 0.15, dy, 0.98), (0.04, 0.5, 0.32), "black"))
     ids.append(b.box((1.6, -_ROOM_Y + 0.2, 1.0), (0.8, 0.35, 2.0), "spines", yaw_deg=0.0))
-    return Background(Lighting(ambient=0.55, diffuse=0.4), ids)
+    return Background(Lighting(direction=SUN_DIRECTION, ambient=0.25, diffuse=0.9), ids)
 
 
 @BACKGROUNDS.register("store")
@@ -425,7 +463,7 @@ def _store(b: SceneBuilder) -> Background:
         y = float(rng.choice([-1.0, 1.0]) * rng.uniform(0.9, 1.5))
         s = float(rng.uniform(0.2, 0.4))
         ids.append(b.box((x, y, s / 2), (s, s, s), "cardboard", yaw_deg=float(rng.uniform(0, 90))))
-    return Background(Lighting(direction=(0.0, 0.0, 1.0), ambient=0.8, diffuse=0.5), ids)
+    return Background(Lighting(direction=SUN_DIRECTION, ambient=0.3, diffuse=1.0), ids)
 
 
 BACKGROUNDS.register("bookstore")(_store)
@@ -439,5 +477,12 @@ def _kitchen(b: SceneBuilder) -> Background:
     ids.append(b.box((_ROOM_X - 0.2, 0.0, 1.75), (0.35, 2.6, 0.7), "wood"))
     ids.append(b.box((_ROOM_X - 0.4, -1.55, 0.95), (0.7, 0.6, 1.9), "steel"))
     return Background(
-        Lighting(color=(1.0, 0.85, 0.65), ambient=0.22, diffuse=0.3, specular=0.02), ids
+        Lighting(
+            direction=SUN_DIRECTION,
+            color=(1.0, 0.85, 0.65),
+            ambient=0.1,
+            diffuse=0.5,
+            specular=0.02,
+        ),
+        ids,
     )

@@ -53,7 +53,7 @@ def test_camera_renders_the_obstacle_deterministically(asset_dir):
     assert not np.array_equal(a, c)  # the pixel noise follows the seed
     # red obstacle in the image centre: BGR red channel high, blue low
     centre = a[50:70, 70:90].astype(int)
-    assert centre[..., 2].mean() > 100
+    assert centre[..., 2].mean() > 40  # a dark silhouette under the sun calibration (scenes.py)
     assert centre[..., 2].mean() > 4 * centre[..., 0].mean()
     changed = np.abs(a.astype(int) - empty.astype(int)).max(axis=2) > 40
     assert 0.05 < changed.mean() < 0.6
