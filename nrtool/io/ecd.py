@@ -61,7 +61,7 @@ def read_ecd_events_block(
     Raises:
         ReaderError: a line that is not ``t x y p`` (the message names the line).
     """
-    import pandas as pd  # type: ignore[import-untyped]
+    import pandas as pd
 
     try:
         with pd.read_csv(

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from nrtool.cli import main
-from nrtool.experiments.offline_snn import bin_events, parse_duration_us
 from nrtool.core.events import EventArray
 from nrtool.core.geometry import SensorGeometry
 from nrtool.errors import ConfigError
+from nrtool.experiments.offline_snn import bin_events, parse_duration_us
 from nrtool.io.hdf5 import write_events_h5
 from nrtool.snn.output import read_snn_h5
 
