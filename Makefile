@@ -51,6 +51,7 @@ bench: $(STAMP)  ## benchmarks (not timed tests): each against a same-run baseli
 	$(NRTOOL) bench emulate
 	$(NRTOOL) bench ingest
 	$(NRTOOL) bench snn
+	$(NRTOOL) bench trial
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache
