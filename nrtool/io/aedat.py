@@ -1424,42 +1424,43 @@ class Aedat4Recording(Recording):
             yield pk
 
     # ------------------------------------------------------------------ payload
+    def _vectors(
+        self, info: StreamInfo, start_us: int | None, stop_us: int | None, item_size: int
+    ) -> Iterator[tuple[bytes, int, int]]:
+        """Yield ``(buffer, offset, count)`` of each packet's element vector (field 0).
+
+        Reading stops, with a warning naming the offset, at the first damaged packet.
+        """
+        for pk in self._stream_packets(info, start_us, stop_us):
+            dec = self._decode(pk)
+            if dec is None:
+                return
+            fb, f = dec
+            try:
+                start, n = fb.vector(f, 0, item_size)
+            except _CorruptError as err:
+                self._warn_damaged(pk, err)
+                return
+            yield fb.buf, start, n
+
     def _iter_events(
         self, info: StreamInfo, start_us: int | None, stop_us: int | None, chunk_size: int
     ) -> Iterator[EventArray]:
         sensor = info.sensor or self._infer_sensor(info)
         ch = EventChunker(sensor, chunk_size, start_us, stop_us, str(self.path))
-        for pk in self._stream_packets(info, start_us, stop_us):
-            dec = self._decode(pk)
-            if dec is None:
-                break
-            fb, f = dec
-            try:
-                start, n = fb.vector(f, 0, 16)
-            except _CorruptError as err:
-                self._warn_damaged(pk, err)
-                break
+        for buf, start, n in self._vectors(info, start_us, stop_us, 16):
             if not n:
                 continue
-            yield from ch.push_into(n, _a4_filler(fb.buf, start, n))
+            yield from ch.push_into(n, _a4_filler(buf, start, n))
             if ch.past_stop:
                 break
         yield from ch.finish()
 
     def _infer_sensor(self, info: StreamInfo) -> SensorGeometry:
         mx = my = 0
-        for pk in self._stream_packets(info, None, None):
-            dec = self._decode(pk)
-            if dec is None:
-                break
-            fb, f = dec
-            try:
-                start, n = fb.vector(f, 0, 16)
-            except _CorruptError as err:
-                self._warn_damaged(pk, err)
-                break
+        for buf, start, n in self._vectors(info, None, None, 16):
             if n:
-                ev = np.frombuffer(fb.buf, AEDAT4_EVENT_DTYPE, count=n, offset=start)
+                ev = np.frombuffer(buf, AEDAT4_EVENT_DTYPE, count=n, offset=start)
                 mx, my = max(mx, int(ev["x"].max())), max(my, int(ev["y"].max()))
         warn_reader(
             f"{self.path}: stream {info.name} declares no sizeX/sizeY; using the data extent"
@@ -1503,17 +1504,8 @@ class Aedat4Recording(Recording):
         if info is None:
             return np.empty(0, dtype)
         parts = []
-        for pk in self._stream_packets(info, None, None):
-            dec = self._decode(pk)
-            if dec is None:
-                break
-            fb, f = dec
-            try:
-                start, n = fb.vector(f, 0, dtype.itemsize)
-            except _CorruptError as err:
-                self._warn_damaged(pk, err)
-                break
-            parts.append(np.frombuffer(fb.buf, dtype, count=n, offset=start).copy())
+        for buf, start, n in self._vectors(info, None, None, dtype.itemsize):
+            parts.append(np.frombuffer(buf, dtype, count=n, offset=start).copy())
         return np.concatenate(parts) if parts else np.empty(0, dtype)
 
     def read_imu(self) -> NDArray[Any]:
