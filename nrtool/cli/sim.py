@@ -74,7 +74,11 @@ def replay_trial(
     overrides: SetOpt = None,
     params: Annotated[
         str | None,
-        typer.Option("--params", help="Parameter set name (default, tuned_task1) or TOML file."),
+        typer.Option(
+            "--params",
+            help="Parameter set name (default, tuned_task1, tuned_task1_v2, tuned_task1_v3) "
+            "or TOML file.",
+        ),
     ] = None,
     scenarios_file: Annotated[
         Path | None, typer.Option("--scenarios-file", help="TOML file with [[scenario]] tables.")

@@ -9,8 +9,11 @@ trial of the process is a warm-up (numba cache loads, asset generation) and is n
 
 Rows (median over the repetitions):
 
-* ``snn`` — the trial with SNN feedback; ``baseline_s`` = 12 s, the paper's real-time Gazebo
-  trial, so ``ratio`` = 12 s / wall is the speed-up over real time;
+* ``snn`` — the trial with SNN feedback and the ``tuned_task1`` set (camera 160×120, the
+  goal's configuration); ``baseline_s`` = 12 s, the paper's real-time Gazebo trial, so
+  ``ratio`` = 12 s / wall is the speed-up over real time;
+* ``snn-v3`` — the same with ``tuned_task1_v3``, the set that meets the fidelity target: the
+  camera renders 320×240 (4× the pixels, so TinyRenderer dominates even more);
 * ``none`` — the same 12 s with the baseline (no feedback, nothing rendered), for scale.
 
 Columns: ``wall_s`` (the whole trial including scene building), the per-stage sums
@@ -82,9 +85,13 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
     reps = 1 if quick else 3
     trial_once("snn", 1.0)  # warm-up: numba cache, assets
     out = []
-    for fb in ("snn", "none"):
-        row = _median_row([trial_once(fb, sim_s) for _ in range(reps)])
-        row = {"trial": fb, "reps": reps, **row}
+    for name, fb, params in (
+        ("snn", "snn", "tuned_task1"),
+        ("snn-v3", "snn", "tuned_task1_v3"),
+        ("none", "none", "tuned_task1"),
+    ):
+        row = _median_row([trial_once(fb, sim_s, params) for _ in range(reps)])
+        row = {"trial": name, "params": params, "reps": reps, **row}
         row["baseline"] = "real time (paper, Gazebo)"
         row["baseline_s"] = row["sim_s"]
         row["ratio"] = row["sim_s"] / row["wall_s"] if row["wall_s"] > 0 else 0.0

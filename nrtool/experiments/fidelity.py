@@ -7,6 +7,9 @@ trials without feedback, in a process pool, and writes one JSON document with th
 metrics and a per-scenario summary (success rate with its Wilson 95 % interval, mean
 N_collisions, T, l_Y, d_G, timeouts, and the ratios T/T_base and l_Y/l_base), plus a Markdown
 table next to it. Trials are independent and deterministic given (scenario, parameters, seed).
+
+``--background`` instead measures, per scenario, the SNN input with the obstacles in place and
+moved away (:func:`background_check`): how much of what the decoder sees is background.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-__all__ = ["main", "run_protocol", "summarize", "trial_row"]
+__all__ = ["background_check", "main", "run_protocol", "summarize", "trial_row"]
 
 
 def trial_row(job: tuple[str, str, int, str | None, tuple[str, ...]]) -> dict[str, Any]:
@@ -98,6 +101,45 @@ def run_protocol(
     }
 
 
+def background_check(
+    scenarios: Sequence[str], params: str | None, *, seed: int = 0, t_max_s: float = 2.0
+) -> list[dict[str, Any]]:
+    """SNN input from the obstacle versus from the background alone (``--background``).
+
+    Runs each scenario's first ``t_max_s`` along the (practically) unperturbed path — the
+    decoder gain C_δ is set to 1e-4, so φ is ≈ 0 — once as defined and once with every obstacle
+    moved 3 m away, and returns per run the mean SNN input pixels and FST obstacle points per
+    presentation. A parameter set that suppresses the background gives ≈ 0 without the obstacle.
+    """
+    from nrtool.experiments.params import resolve_params
+    from nrtool.experiments.scenarios import get_scenario
+    from nrtool.experiments.trial import FEEDBACKS
+    from nrtool.sim.loop import run_trial
+
+    out: list[dict[str, Any]] = []
+    res = resolve_params(params, ("decode.pf.c_delta=0.0001", f"motion.timeout_s={t_max_s}"))
+    for sid in scenarios:
+        row: dict[str, Any] = {"scenario": sid, "params": params or "default", "seed": seed}
+        for label, moved in (("obstacle", False), ("background", True)):
+            spec = get_scenario(sid).trial_spec()
+            if moved:
+                obs = tuple(
+                    o.model_copy(update={"position": (o.position[0] + 3.0, o.position[1] + 3.0,
+                                                      o.position[2])})
+                    for o in spec.scene.obstacles
+                )  # fmt: skip
+                spec = spec.model_copy(
+                    update={"scene": spec.scene.model_copy(update={"obstacles": obs})}
+                )
+            fb = FEEDBACKS.get("snn")(seed, {"config": res.feedback})
+            r = run_trial(spec, res.loop, fb, seed=seed)
+            info = [i for i in r.feedback_info if "n_input_pixels" in i]
+            row[f"{label}_input_pixels"] = statistics.mean(i["n_input_pixels"] for i in info)
+            row[f"{label}_obstacle_points"] = statistics.mean(i["n_obstacle_points"] for i in info)
+        out.append(row)
+    return out
+
+
 def _ids(text: str) -> list[str]:
     out: list[str] = []
     for part in text.split(","):
@@ -137,6 +179,13 @@ def markdown(doc: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _write_json(path: Path, doc: dict[str, Any]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n")
+    tmp.replace(path)
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     """Command-line entry (module docstring)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -146,16 +195,27 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--trials", type=int, default=20)
     ap.add_argument("--baseline-trials", type=int, default=3)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument(
+        "--background", action="store_true",
+        help="only measure SNN input with and without the obstacles (background_check)",
+    )  # fmt: skip
     ap.add_argument("-o", "--output", type=Path, required=True)
     a = ap.parse_args(argv)
+    if a.background:
+        rows = background_check(_ids(a.scenarios), a.params)
+        _write_json(a.output, {"params": a.params or "default", "rows": rows})
+        for r in rows:
+            print(
+                f"{r['scenario']}: obstacle {r['obstacle_input_pixels']:.0f} px "
+                f"{r['obstacle_obstacle_points']:.1f} pts | background only "
+                f"{r['background_input_pixels']:.0f} px {r['background_obstacle_points']:.1f} pts"
+            )
+        return
     doc = run_protocol(
         _ids(a.scenarios), trials=a.trials, baseline_trials=a.baseline_trials,
         params=a.params, overrides=tuple(a.overrides), workers=a.workers,
     )  # fmt: skip
-    a.output.parent.mkdir(parents=True, exist_ok=True)
-    tmp = a.output.with_name(f".{a.output.name}.tmp")
-    tmp.write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n")
-    tmp.replace(a.output)
+    _write_json(a.output, doc)
     md = a.output.with_suffix(".md")
     md.write_text(markdown(doc))
     print(markdown(doc))

@@ -14,6 +14,12 @@ influence p₀ = 20 cells, re-tuned on scenarios 1–3 (validation 4 and 6 as a 
 scene lighting was calibrated for M1 visibility (:mod:`nrtool.sim.scenes`); it is recorded in
 ``recipes/tuned_task1_v2.toml``. Both sets are meant for the current (sun) lighting; the
 earlier ``tuned_task1`` numbers in the report were measured under the old lighting.
+``tuned_task1_v3`` (tuned on scenario 1 with the Task 1 validation scenarios 4–6 as the check;
+``recipes/tuned_task1_v3.toml``) renders the camera at 320×240 and erodes with s_BE = 2 at that
+resolution, which removes the background's sub-2-px ego-motion edges but keeps a near
+obstacle's outline; with the background gone the decoder gain can be high (C_δ 12000, φ_max
+500) and θ low (20). It meets the Task 1 fidelity target (93 % on testing 12–16) at about 3×
+the render cost of the 160×120 sets.
 """
 
 from __future__ import annotations
@@ -40,6 +46,12 @@ PARAMETER_SETS: dict[str, dict[str, Any]] = {
         "emulate": {"theta": 30.0},
         "snn": {"erosion": 0},
         "decode": {"t_act": 0.3, "pf": {"c_delta": 1000.0, "phi_max": 150.0, "p0": 20.0}},
+    },
+    "tuned_task1_v3": {
+        "camera": {"width": 320, "height": 240},
+        "emulate": {"theta": 20.0},
+        "snn": {"erosion": 2},
+        "decode": {"t_act": 0.3, "pf": {"c_delta": 12000.0, "phi_max": 500.0, "p0": 20.0}},
     },
 }
 

@@ -569,6 +569,37 @@ class Gen3:
                 part[:] = prev + d * (amax * dt / n)
         return np.concatenate([lin, ang])
 
+    def _dls_clamped(
+        self, j: NDArray[np.float64], twist: NDArray[np.float64], dt: float
+    ) -> NDArray[np.float64]:
+        """DLS joint velocities, float64 (7,) [rad/s], with joints at a limit clamped.
+
+        A joint whose step would cross its position limit is stopped exactly at the limit and
+        its column is removed from the Jacobian, and the remaining twist is solved by the other
+        joints (the "joint clamping" scheme of redundant-arm resolved-rate control). Plain DLS
+        followed by clipping instead leaves the EE stuck whenever the elbow is at its limit,
+        e.g. when the avoidance pushes the EE towards the base.
+        """
+        lam2 = self.config.damping**2
+        free = np.ones(7, dtype=bool)
+        fixed = np.zeros(7)
+        for _ in range(4):
+            jf = j[:, free]
+            rest = twist - j[:, ~free] @ fixed[~free]
+            qdot = np.zeros(7)
+            qdot[free] = jf.T @ np.linalg.solve(jf @ jf.T + lam2 * np.eye(6), rest)
+            qdot[~free] = fixed[~free]
+            q_new = self.q + qdot * dt
+            hit = free & ((q_new > self.upper) | (q_new < self.lower))
+            if not hit.any():
+                return qdot
+            # stop the offending joints exactly at their limit and re-solve with the others
+            fixed[hit] = (np.clip(q_new[hit], self.lower[hit], self.upper[hit]) - self.q[hit]) / dt
+            free &= ~hit
+            if not free.any():
+                return fixed
+        return qdot
+
     def command(self, v_lin: ArrayLike, dt: float) -> NDArray[np.float64]:
         """Execute a linear twist for one resolved-rate period; returns the joint velocities.
 
@@ -593,8 +624,7 @@ class Gen3:
         jl, ja = self.jacobian()
         j = np.vstack([jl, ja])
         if cfg.control == "dls":
-            lam2 = cfg.damping**2
-            qdot = j.T @ np.linalg.solve(j @ j.T + lam2 * np.eye(6), twist)
+            qdot = self._dls_clamped(j, twist, dt)
             peak = float(np.max(np.abs(qdot) / self.qdot_max))
             if peak > 1.0:
                 qdot = qdot / peak

@@ -153,7 +153,7 @@ class SceneSpec(StageConfig):
     background: str = "empty"
     obstacles: tuple[ObstacleSpec, ...] = ()
     table: TableSpec | None = None
-    robot_base: Vec3 = Field((0.10, -0.30, 0.0), description="Gen3 base position [m]")
+    robot_base: Vec3 = Field((0.10, -0.42, 0.0), description="Gen3 base position [m]")
 
 
 @dataclass(frozen=True, slots=True)
@@ -425,10 +425,12 @@ def _empty(b: SceneBuilder) -> Background:
     # obstacle above the horizon. A plane rising at 30° from the floor's far edge faces the sun
     # (n·l ≈ 0.51), so the sky renders ≈ (177, 179, 181) RGB.
     centre = (5.0 + 60.0 * _COS30, 0.0, 30.0)  # the plane's near edge on (5, y, 0)
-    sky = b.box(centre, (0.1, 200.0, 120.0), "sky")
+    sky = b.box(centre, (0.1, 400.0, 120.0), "sky")
     tilt = pb.getQuaternionFromEuler([0.0, math.radians(60.0), 0.0])
     pb.resetBasePositionAndOrientation(sky, centre, tilt, physicsClientId=b.cid)
-    ids = [_floor(b, "floor_grey"), sky]
+    # 10 m wide (the rooms' 6 m floor would show its side edges once the arm swerves)
+    floor = b.box((1.0, 0.0, -0.01), (8.0, 10.0, 0.02), "floor_grey")
+    ids = [floor, sky]
     return Background(Lighting(direction=SUN_DIRECTION, ambient=0.25, diffuse=0.9), ids)
 
 

@@ -22,7 +22,7 @@ pytestmark = pytest.mark.sim
 DATASET = Path(__file__).resolve().parents[2] / "datasets" / "synthetic" / "trial_s1_snn"
 
 
-def _trial(sid, feedback, seed=0, params="tuned_task1_v2", overrides=()):
+def _trial(sid, feedback, seed=0, params="tuned_task1_v3", overrides=()):
     res = resolve_params(params, overrides)
     opts = {"config": res.feedback} if feedback != "none" else {}
     fb = FEEDBACKS.get(feedback)(seed, opts)
@@ -38,10 +38,11 @@ def test_the_baseline_collides_on_every_task(sid):
 
 
 def test_snn_feedback_pushes_away_from_the_obstacle_and_collides_less():
-    # seed 3 is one of the 3/20 avoiding seeds of scenario 12 under tuned_task1_v2 (NOTE.md)
+    # scenario 12 under tuned_task1_v3: 20/20 seeds succeed in the fidelity run (NOTE.md)
     base, mb = _trial("12", "none")
-    tr, m = _trial("12", "snn", seed=3)
+    tr, m = _trial("12", "snn", seed=0)
     assert m["reason"] == "goal"
+    assert m["S"] == 1
     assert m["N_collisions"] < mb["N_collisions"]
     assert m["l_Y"] > mb["l_Y"] + 0.03
     # deviation from the straight path in the image plane (y, z)
@@ -64,13 +65,13 @@ def test_the_bundled_trial_replays_to_its_metrics(tmp_path):
 
 
 @pytest.mark.slow
-def test_snn_feedback_avoids_in_some_trials_where_the_baseline_never_does():
+def test_snn_feedback_avoids_in_most_trials_where_the_baseline_never_does():
     # scenario 16 (Task 1, Store, rock): the baseline always collides, SNN feedback
-    # succeeds in some trials (50 % over 20 trials with tuned_task1_v2 in the fidelity run)
+    # succeeds in most trials (20/20 with tuned_task1_v3 in the fidelity run)
     _, mb = _trial("16", "none")
     assert mb["S"] == 0
     ms = [_trial("16", "snn", seed=s)[1] for s in range(3)]
-    assert sum(m["S"] for m in ms) >= 1
+    assert sum(m["S"] for m in ms) >= 2
     assert np.mean([m["N_collisions"] for m in ms]) < mb["N_collisions"]
     assert np.mean([m["l_Y"] for m in ms]) > 1.2 * mb["l_Y"]
 
@@ -111,3 +112,16 @@ def test_phi_points_away_from_an_approaching_obstacle_end_to_end(offset, axis, s
     assert abs(phi[axis]) > abs(phi[other])
     assert sign * (tr.y[-1, axis] - tr.y[0, axis]) > 0.005
     assert np.all(tr.phi_decoded[:, 0] == 0)
+
+
+def test_tuned_task1_v3_removes_the_store_background_but_not_the_obstacle():
+    # The mechanism behind tuned_task1_v3 (NOTE.md round 4): s_BE = 2 at 320×240 erodes the far
+    # shelves' sub-2-px ego-motion edges, so without the obstacle the SNN gets no input, while
+    # the red box still gives some; at 160×120 without erosion the shelves give as much as the box.
+    from nrtool.experiments.fidelity import background_check
+
+    (v3,) = background_check(["1"], "tuned_task1_v3", t_max_s=1.5)
+    assert v3["background_input_pixels"] == 0
+    assert v3["obstacle_input_pixels"] > 10
+    (v2,) = background_check(["1"], "tuned_task1_v2", t_max_s=1.5)
+    assert v2["background_input_pixels"] > 50

@@ -155,7 +155,7 @@ def test_from_csv_and_npz_poses(tmp_path, assets):
     assert a["metrics"]["N_collisions"] >= 1
     assert a["metrics"]["l_Y"] == pytest.approx(0.65, abs=1e-3)
     npz = tmp_path / "poses.npz"
-    far = y + np.array([0.0, 0.25, 0.0])  # 25 cm to the left: clear of the obstacle
+    far = y + np.array([0.0, 0.18, 0.0])  # 18 cm to the left: clear of the obstacle
     np.savez(npz, t=t, y=far, goal=far[-1])
     b = replay_recording(npz, tmp_path / "b", scenario=sc, asset_dir=assets, plot=False)
     assert b["metrics"]["N_collisions"] == 0

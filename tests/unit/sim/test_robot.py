@@ -126,3 +126,28 @@ def test_joint_table_matches_spec_rows():
     assert JOINTS[0].xyz == (0, 0, 0.15643)
     assert JOINTS[6].xyz == (0, -0.10593, -0.00017505)
     assert JOINTS[7].xyz == (0, 0, -0.061525)
+
+
+def test_dls_clamps_a_joint_at_its_limit_and_re_solves_with_the_others(asset_dir):
+    # The elbow (joint 4) at its limit with a twist that the plain DLS solution would drive
+    # further past it: the clamped solver stops the joint at the limit and lets the other six
+    # joints carry the twist, so the executed twist is at least as close to the command as
+    # plain DLS followed by clipping (the behaviour before joint clamping).
+    with World() as world:
+        robot = Gen3(world.cid, write_gen3_urdf(AssetCache(asset_dir).root))
+        robot.set_joints([0.56, -0.34, 0.78, -2.57, -1.87, 1.43, 1.95])
+        jl, ja = robot.jacobian()
+        j = np.vstack([jl, ja])
+        twist = np.array([0.077, -0.126, -0.03, 0.0, 0.0, 0.0])
+        dt = 1 / 120
+        lam2 = robot.config.damping**2
+        plain = j.T @ np.linalg.solve(j @ j.T + lam2 * np.eye(6), twist)
+        assert robot.q[3] + plain[3] * dt < robot.lower[3]  # the case being tested
+        clipped = (np.clip(robot.q + plain * dt, robot.lower, robot.upper) - robot.q) / dt
+        qdot = robot._dls_clamped(j, twist, dt)
+        q_new = robot.q + qdot * dt
+        assert np.all(q_new >= robot.lower - 1e-12)
+        assert np.all(q_new <= robot.upper + 1e-12)
+        assert qdot[3] == pytest.approx((robot.lower[3] - robot.q[3]) / dt)
+        err = np.linalg.norm(j @ qdot - twist)
+        assert err < np.linalg.norm(j @ clipped - twist)
