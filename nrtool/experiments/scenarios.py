@@ -18,8 +18,10 @@ collides**, as in the paper:
   with the offline baseline model (:func:`nrtool.plan.motion.simulate_offline`) so that its
   centre is on the path when the baseline EE arrives there;
 * Task 3 — a table (top 0.20 m) with an object at 0.72 m; the goal is 8 cm in front of and
-  4 cm above the object's centre; a static box on the table 0.42 m ahead occludes it; the
-  workspace is bounded below at table top + 0.02 m (``algorithms.md`` §11.2 #22);
+  4 cm above the object's centre; a static box on the table 0.38 m ahead occludes it (0.42 m
+  until round 4 of the fidelity report: the trailing bracelet then clipped the box's back edge
+  on the descent to the goal, whatever φ did); the workspace is bounded below at table top +
+  0.02 m (``algorithms.md`` §11.2 #22);
 * Task 4 — the goal is the start; the obstacle approaches along −x from 0.75 m ahead (3 cm left,
   2 cm up) to 0.40 m behind the EE, and success counts only after its motion ends (A26).
 
@@ -91,7 +93,7 @@ class Geometry(StageConfig):
     approach_offset: tuple[float, float] = Field((0.03, 0.02), description="Task 4 (left, up) [m]")
     table_top: float = Field(0.20, gt=0, description="Task 3 table-top height [m]")
     object_ahead: float = Field(0.72, description="Task 3 object centre ahead of start [m]")
-    occluder_ahead: float = Field(0.42, description="Task 3 occluding box ahead of start [m]")
+    occluder_ahead: float = Field(0.38, description="Task 3 occluding box ahead of start [m]")
     workspace_margin: float = Field(0.02, ge=0, description="Task 3: δ⁻_z = table + margin [m]")
 
 

@@ -125,3 +125,15 @@ def test_tuned_task1_v3_removes_the_store_background_but_not_the_obstacle():
     assert v3["obstacle_input_pixels"] > 10
     (v2,) = background_check(["1"], "tuned_task1_v2", t_max_s=1.5)
     assert v2["background_input_pixels"] > 50
+
+
+@pytest.mark.slow
+def test_task3_layout_leaves_room_to_descend_behind_the_occluder():
+    # Tuning scenario 3 (Task 3, Empty, box): with the occluder 0.38 m ahead the EE rises over
+    # it and descends to the goal without the trailing bracelet clipping its back edge
+    # (8/8 seeds with tuned_task1_v3; 0/8 with the occluder at 0.42 m, NOTE.md round 4).
+    _, mb = _trial("3", "none")
+    assert mb["N_collisions"] >= 1
+    _, m = _trial("3", "snn", seed=0)
+    assert m["S"] == 1
+    assert m["l_Y"] > 1.2 * mb["l_Y"]
