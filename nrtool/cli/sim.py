@@ -100,7 +100,23 @@ def replay_trial(
         Path | None,
         typer.Option(
             "--from-recording",
-            help="Replay a recorded EE trajectory (trajectory.h5, .npz or .csv) kinematically.",
+            help="Replay a recorded EE trajectory kinematically (trajectory.h5, .npz, .csv, "
+            "or a ROS bag / MCAP with pose topics).",
+        ),
+    ] = None,
+    ee_topic: Annotated[
+        str | None,
+        typer.Option(
+            "--ee-topic",
+            help="With --from-recording of a bag/MCAP: the EE pose topic (TOPIC or "
+            "TOPIC@CHILD_FRAME for /tf).",
+        ),
+    ] = None,
+    obstacle_topic: Annotated[
+        str | None,
+        typer.Option(
+            "--obstacle-topic",
+            help="With --from-recording of a bag/MCAP: the obstacle pose topic (same syntax).",
         ),
     ] = None,
     force: Annotated[
@@ -115,10 +131,16 @@ def replay_trial(
 
     custom = load_scenarios_toml(scenarios_file) if scenarios_file else ()
     sc = get_scenario(scenario, custom) if scenario is not None else None
+    if from_recording is None and (ee_topic or obstacle_topic):
+        msg = "--ee-topic / --obstacle-topic need --from-recording"
+        raise ConfigError(msg)
     if from_recording is not None:
         from nrtool.experiments.replay import replay_recording
 
-        doc = replay_recording(from_recording, output, scenario=sc, plot=not no_plot, force=force)
+        doc = replay_recording(
+            from_recording, output, scenario=sc, plot=not no_plot, force=force,
+            ee_topic=ee_topic, obstacle_topic=obstacle_topic,
+        )  # fmt: skip
         label = f"recording {from_recording}"
     else:
         if sc is None:

@@ -10,18 +10,27 @@ running the controller. Inputs:
 * an ``.npz`` with ``t`` (n,) [s] and ``y`` (n, 3) [m] and optionally ``obstacle`` (n, 3) [m],
   ``q`` (n, 7) [rad], ``goal`` (3,) [m];
 * a ``.csv`` with a header row naming the columns ``t, x, y, z`` and optionally
-  ``ox, oy, oz`` (obstacle centre) — comma separated, one sample per row.
+  ``ox, oy, oz`` (obstacle centre) — comma separated, one sample per row;
+* a ROS1 bag, ROS2 bag or MCAP file with pose topics (``geometry_msgs/PoseStamped``,
+  ``PoseWithCovarianceStamped``, ``TransformStamped``, ``PointStamped``, ``nav_msgs/Odometry``
+  or ``tf2_msgs/TFMessage``): the EE topic is ``ee_topic`` (``--ee-topic``; default: the one
+  pose topic whose name mentions ee / end_effector / tool / tcp / gripper, or the only pose
+  topic), the obstacle topic ``obstacle_topic`` (default: the one whose name mentions
+  obstacle, else none). A TF stream is named ``TOPIC@CHILD_FRAME``. Positions must be in the
+  task frame (x towards the goal, y left, z up, metres); times are the header stamps (log time
+  when unset), taken relative to the first EE sample; the obstacle is linearly interpolated
+  onto the EE stamps (held constant outside its range).
 
 Without joint states each pose is solved by IK with the camera orientation of the closed loop
 (tool z along +x, camera up +z), seeded with the previous solution. Without an obstacle path the
-scenario's scripted obstacle motion is used. ROS bags: nrtool's readers do not expose pose
-streams yet, so a bag must first be exported to CSV/NPZ.
+scenario's scripted obstacle motion is used.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -64,8 +73,71 @@ def _csv(path: Path) -> dict[str, NDArray[np.float64]]:
     return out
 
 
-def load_pose_recording(path: Path) -> tuple[dict[str, NDArray[Any]], dict[str, Any]]:
+_EE_NAME = re.compile(r"(^|[/_])(ee|end_effector|tool|tcp|gripper)([/_]|$)|end_effector", re.I)
+
+
+def _pick_topic(topics: list[str], given: str | None, pattern: re.Pattern[str]) -> str | None:
+    if given is not None:
+        return given
+    named = [t for t in topics if pattern.search(t)]
+    return named[0] if len(named) == 1 else None
+
+
+def _bag_poses(
+    path: Path, ee_topic: str | None, obstacle_topic: str | None
+) -> tuple[dict[str, NDArray[Any]], dict[str, Any]] | None:
+    """Arrays ``t``, ``y`` (and ``obstacle``) and the topics used, from a bag/MCAP file.
+
+    Returns None when ``path`` is not a topic-based recording.
+    """
+    from nrtool.io import open_recording
+    from nrtool.io.messages import MessageRecording
+
+    try:
+        rec = open_recording(path)
+    except ReaderError:
+        return None
+    with rec:
+        if not isinstance(rec, MessageRecording):
+            return None
+        topics = rec.pose_topics()
+        ee = _pick_topic(topics, ee_topic, _EE_NAME)
+        if ee is None and len(topics) == 1:
+            ee = topics[0]
+        if ee is None:
+            listed = ", ".join(topics) or "none"
+            msg = f"{path}: choose the EE pose topic with --ee-topic (pose topics: {listed})"
+            raise ReaderError(msg)
+        ob = _pick_topic(
+            [t for t in topics if t != ee.partition("@")[0]], obstacle_topic,
+            re.compile("obstacle", re.I),
+        )  # fmt: skip
+
+        def read(spec: str) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+            topic, _, child = spec.partition("@")
+            t_us, xyz = rec.read_positions(topic, child or None)
+            order = np.argsort(t_us, kind="stable")
+            t_us, xyz = t_us[order], xyz[order]
+            keep = np.append(np.diff(t_us) > 0, True)  # repeated stamps: the last sample wins
+            return t_us[keep], xyz[keep]
+
+        t_us, y = read(ee)
+        out: dict[str, NDArray[Any]] = {"t": (t_us - t_us[0]) / 1e6, "y": y}
+        if ob is not None:
+            to, xo = read(ob)
+            tt = t_us.astype(np.float64)
+            out["obstacle"] = np.stack(
+                [np.interp(tt, to.astype(np.float64), xo[:, k]) for k in range(3)], axis=1
+            )
+        return out, {"ee_topic": ee, "obstacle_topic": ob or ""}
+
+
+def load_pose_recording(
+    path: Path, *, ee_topic: str | None = None, obstacle_topic: str | None = None
+) -> tuple[dict[str, NDArray[Any]], dict[str, Any]]:
     """Read a pose recording (module docstring) into arrays and metadata.
+
+    ``ee_topic`` / ``obstacle_topic`` select the pose topics of a bag or MCAP file.
 
     Returns:
         ``(arrays, meta)``: arrays ``t`` (n,), ``y`` (n, 3) and optionally ``obstacle``,
@@ -96,11 +168,14 @@ def load_pose_recording(path: Path) -> tuple[dict[str, NDArray[Any]], dict[str, 
     elif suffix == ".csv":
         arrays = dict(_csv(p))
     else:
-        msg = (
-            f"--from-recording {p}: expected a replay-trial trajectory.h5, an .npz or a .csv "
-            "of poses (bags must be exported first: nrtool does not read pose streams yet)"
-        )
-        raise ReaderError(msg)
+        bag = _bag_poses(p, ee_topic, obstacle_topic)
+        if bag is None:
+            msg = (
+                f"--from-recording {p}: expected a replay-trial trajectory.h5, an .npz, a .csv "
+                "of poses or a ROS bag / MCAP file with pose topics"
+            )
+            raise ReaderError(msg)
+        arrays, meta = bag
     for k in ("t", "y"):
         if k not in arrays:
             msg = f"{p}: missing {k!r}"
@@ -252,6 +327,8 @@ def replay_recording(
     asset_dir: Path | None = None,
     plot: bool = True,
     force: bool = False,
+    ee_topic: str | None = None,
+    obstacle_topic: str | None = None,
 ) -> dict[str, Any]:
     """Replay a pose recording kinematically; write ``metrics.json``, ``trajectory.h5``, a plot.
 
@@ -263,6 +340,8 @@ def replay_recording(
         asset_dir: asset cache root.
         plot: write the 3D plot.
         force: overwrite a finished ``out_dir``.
+        ee_topic: EE pose topic of a bag / MCAP (``TOPIC`` or ``TOPIC@CHILD_FRAME`` for TF).
+        obstacle_topic: obstacle pose topic of a bag / MCAP (same syntax).
 
     Returns:
         The content of ``metrics.json`` (``source_metrics`` too when the source has overlaps).
@@ -275,7 +354,7 @@ def replay_recording(
     )
     from nrtool.metrics.trajectory import trial_metrics
 
-    arrays, meta = load_pose_recording(path)
+    arrays, meta = load_pose_recording(path, ee_topic=ee_topic, obstacle_topic=obstacle_topic)
     sc = _scenario_from(meta, scenario, path)
     check_output_dir(out_dir, force)
     dg = float(delta_g if delta_g is not None else meta.get("delta_g", 0.03))

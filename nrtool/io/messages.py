@@ -52,6 +52,7 @@ __all__ = [
     "EVENT_PACKET_TYPES",
     "IMAGE_TYPES",
     "IMU_TYPES",
+    "POSE_TYPES",
     "MessageRecording",
     "PacketDecoder",
     "TopicDecoder",
@@ -88,6 +89,17 @@ EVENT_PACKET_TYPES = frozenset(
     {"event_camera_msgs/msg/EventPacket", "event_array_msgs/msg/EventArray"}
 )
 IMAGE_TYPES = frozenset({"sensor_msgs/msg/Image"})
+#: message types whose position :meth:`MessageRecording.read_positions` reads
+POSE_TYPES = frozenset(
+    {
+        "geometry_msgs/msg/PoseStamped",
+        "geometry_msgs/msg/PoseWithCovarianceStamped",
+        "geometry_msgs/msg/TransformStamped",
+        "geometry_msgs/msg/PointStamped",
+        "nav_msgs/msg/Odometry",
+        "tf2_msgs/msg/TFMessage",
+    }
+)
 COMPRESSED_IMAGE_TYPES = frozenset({"sensor_msgs/msg/CompressedImage"})
 IMU_TYPES = frozenset({"sensor_msgs/msg/Imu", "dv_ros2_msgs/msg/Imu"})
 TRIGGER_TYPES = frozenset({"dv_ros2_msgs/msg/Trigger", "dv_ros_msgs/msg/Trigger"})
@@ -1120,6 +1132,66 @@ class MessageRecording(Recording):
     ) -> Iterator[tuple[bytes | memoryview, int]]:
         """Yield (serialised bytes, log time ns) of one topic in log-time order."""
         raise NotImplementedError
+
+    # -- pose topics ---------------------------------------------------------------------------
+    def pose_topics(self) -> list[str]:
+        """Names of the topics whose type carries a position (:data:`POSE_TYPES`)."""
+        return [t.name for t in self._topics() if t.msgtype in POSE_TYPES]
+
+    def read_positions(
+        self, topic: str, child_frame: str | None = None
+    ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        """Read the positions of a pose topic.
+
+        Pose messages are small and few (tens of Hz), so they are deserialised one by one with
+        the recording's typestore (no fast path needed).
+
+        Args:
+            topic: a topic of a :data:`POSE_TYPES` type.
+            child_frame: for ``tf2_msgs/TFMessage`` topics, the ``child_frame_id`` to follow
+                (required there, ignored otherwise).
+
+        Returns:
+            ``(t_us, xyz)``: int64 (n,) header stamps [µs] (the log time when a stamp is unset)
+            and float64 (n, 3) positions [m], in log-time order.
+
+        Raises:
+            ReaderError: unknown topic, a type without a position, no definition to decode it,
+                a TF topic without (or without messages for) ``child_frame``.
+        """
+        t = self._topic(topic)
+        if t.msgtype not in POSE_TYPES:
+            known = ", ".join(sorted(POSE_TYPES))
+            msg = f"{self.path}: topic {topic!r} is {t.msgtype}, expected one of {known}"
+            raise ReaderError(msg)
+        if t.msgtype == "tf2_msgs/msg/TFMessage" and not child_frame:
+            msg = f"{self.path}: topic {topic!r} is a TF stream: name the child frame to follow"
+            raise ReaderError(msg)
+        dec = TopicDecoder(t, self._typestore(), str(self.path))
+        stamps: list[int] = []
+        rows: list[tuple[float, float, float]] = []
+        for raw, log_ns in self._raw_messages(t.name):
+            m = dec._generic(raw)
+            if t.msgtype == "tf2_msgs/msg/TFMessage":
+                items = [(x.header, x.transform.translation) for x in m.transforms
+                         if x.child_frame_id == child_frame]  # fmt: skip
+            elif t.msgtype == "geometry_msgs/msg/PoseStamped":
+                items = [(m.header, m.pose.position)]
+            elif t.msgtype == "geometry_msgs/msg/TransformStamped":
+                items = [(m.header, m.transform.translation)]
+            elif t.msgtype == "geometry_msgs/msg/PointStamped":
+                items = [(m.header, m.point)]
+            else:  # PoseWithCovarianceStamped, Odometry
+                items = [(m.header, m.pose.pose.position)]
+            for header, p in items:
+                ns = int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+                stamps.append((ns if ns > 0 else log_ns) // 1000)
+                rows.append((float(p.x), float(p.y), float(p.z)))
+        if not rows:
+            what = f" for child frame {child_frame!r}" if child_frame else ""
+            msg = f"{self.path}: topic {topic!r} has no pose messages{what}"
+            raise ReaderError(msg)
+        return np.asarray(stamps, np.int64), np.asarray(rows, np.float64).reshape(-1, 3)
 
     # -- streams ------------------------------------------------------------------------------
     def _topic(self, name: str) -> TopicInfo:
