@@ -73,7 +73,8 @@ def _csv(path: Path) -> dict[str, NDArray[np.float64]]:
     return out
 
 
-_EE_NAME = re.compile(r"(^|[/_])(ee|end_effector|tool|tcp|gripper)([/_]|$)|end_effector", re.I)
+_EE_NAME = re.compile(r"(^|[/_])(ee|end_effector|tool|tcp|gripper)([/_]|$)", re.I)
+_BAG_SUFFIXES = (".bag", ".mcap", ".db3")
 
 
 def _pick_topic(topics: list[str], given: str | None, pattern: re.Pattern[str]) -> str | None:
@@ -96,6 +97,8 @@ def _bag_poses(
     try:
         rec = open_recording(path)
     except ReaderError:
+        if path.is_dir() or path.suffix.lower() in _BAG_SUFFIXES:
+            raise  # a damaged bag: its reader's message says what is wrong
         return None
     with rec:
         if not isinstance(rec, MessageRecording):

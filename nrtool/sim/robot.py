@@ -577,8 +577,10 @@ class Gen3:
         A joint whose step would cross its position limit is stopped exactly at the limit and
         its column is removed from the Jacobian, and the remaining twist is solved by the other
         joints (the "joint clamping" scheme of redundant-arm resolved-rate control). Plain DLS
-        followed by clipping instead leaves the EE stuck whenever the elbow is at its limit,
-        e.g. when the avoidance pushes the EE towards the base.
+        followed by clipping loses the saturated joint's share of the twist instead, so the EE
+        drifts off the commanded direction (unit test). Clamping does not make a target
+        outside the workspace reachable (e.g. inside the inner boundary with the elbow at its
+        limit); the scene's base position keeps the tasks' swerves clear of that.
         """
         lam2 = self.config.damping**2
         free = np.ones(7, dtype=bool)

@@ -153,6 +153,9 @@ class SceneSpec(StageConfig):
     background: str = "empty"
     obstacles: tuple[ObstacleSpec, ...] = ()
     table: TableSpec | None = None
+    # (0.10, -0.30) until round 4 of the fidelity report: a 0.12 m swerve to -y then put the
+    # target inside the arm's inner workspace boundary (elbow at its limit, trial stuck); here
+    # the reach at the Task 1 obstacle is -0.22 … +0.30 m in y.
     robot_base: Vec3 = Field((0.10, -0.42, 0.0), description="Gen3 base position [m]")
 
 

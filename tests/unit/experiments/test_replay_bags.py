@@ -183,3 +183,46 @@ def test_cli_replays_a_bag_and_reports_bad_topics(tmp_path, capsys):
     )
     assert code == 1
     assert "--from-recording" in err
+
+
+@pytest.mark.parametrize(
+    "typ", ["nav_msgs/msg/Odometry", "geometry_msgs/msg/PoseWithCovarianceStamped",
+            "geometry_msgs/msg/TransformStamped"],
+)  # fmt: skip
+def test_every_pose_type_gives_its_position(tmp_path, typ):
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    Point = ts.types["geometry_msgs/msg/Point"]
+    Quat = ts.types["geometry_msgs/msg/Quaternion"]
+    Time = ts.types["builtin_interfaces/msg/Time"]
+    hdr = ts.types["std_msgs/msg/Header"](stamp=Time(sec=0, nanosec=0), frame_id="world")
+    pose = ts.types["geometry_msgs/msg/Pose"](
+        position=Point(x=0.1, y=-0.2, z=0.3), orientation=Quat(x=0, y=0, z=0, w=1)
+    )
+    cov = np.zeros(36)
+    pwc = ts.types["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=cov)
+    if typ == "nav_msgs/msg/Odometry":
+        Vec = ts.types["geometry_msgs/msg/Vector3"]
+        tw = ts.types["geometry_msgs/msg/Twist"](
+            linear=Vec(x=0, y=0, z=0), angular=Vec(x=0, y=0, z=0)
+        )
+        twc = ts.types["geometry_msgs/msg/TwistWithCovariance"](twist=tw, covariance=cov)
+        m = ts.types[typ](header=hdr, child_frame_id="tool", pose=pwc, twist=twc)
+    elif typ == "geometry_msgs/msg/PoseWithCovarianceStamped":
+        m = ts.types[typ](header=hdr, pose=pwc)
+    else:
+        Vec = ts.types["geometry_msgs/msg/Vector3"]
+        tr = ts.types["geometry_msgs/msg/Transform"](
+            translation=Vec(x=0.1, y=-0.2, z=0.3), rotation=Quat(x=0, y=0, z=0, w=1)
+        )
+        m = ts.types[typ](header=hdr, child_frame_id="tool", transform=tr)
+    path = tmp_path / "bag"
+    with Writer2(path, version=9) as w:
+        conn = w.add_connection("/p", typ, typestore=ts)
+        for k in range(3):  # header stamp unset: the log time is used
+            w.write(conn, T0_NS + k * 50_000_000, ts.serialize_cdr(m, typ))
+    with open_recording(path) as rec:
+        t_us, xyz = rec.read_positions("/p")
+    np.testing.assert_array_equal(t_us - t_us[0], [0, 50_000, 100_000])
+    np.testing.assert_allclose(xyz, [[0.1, -0.2, 0.3]] * 3)
+    with open_recording(path) as rec, pytest.raises(ReaderError, match="no topic"):
+        rec.read_positions("/nope")
