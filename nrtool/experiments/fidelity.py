@@ -23,7 +23,41 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-__all__ = ["background_check", "main", "run_protocol", "summarize", "trial_row"]
+__all__ = [
+    "PAPER_TESTING",
+    "background_check",
+    "main",
+    "plot_protocol",
+    "run_protocol",
+    "summarize",
+    "trial_row",
+]
+
+
+#: The paper's testing-phase results (its table "Quantitative results of the testing phase
+#: runs"): success S [%], N_collisions, d_G [m], l_Y [m], T [s] per scenario.
+PAPER_TESTING: dict[str, tuple[float, float, float, float, float]] = {
+    "12": (95.0, 0.625, 0.026, 0.965, 12.200),
+    "13": (95.0, 0.175, 0.027, 1.008, 12.875),
+    "14": (95.0, 0.125, 0.027, 0.995, 12.997),
+    "15": (90.0, 0.225, 0.027, 0.936, 12.297),
+    "16": (87.5, 0.450, 0.027, 0.926, 12.260),
+    "17": (42.5, 1.175, 0.027, 0.665, 9.524),
+    "18": (32.5, 1.650, 0.027, 0.655, 9.590),
+    "19": (77.5, 0.425, 0.076, 1.061, 14.546),
+    "20": (85.0, 0.250, 0.028, 1.157, 14.734),
+    "21": (67.5, 1.500, 0.027, 0.713, 10.063),
+    "22": (70.0, 3.400, 0.028, 1.034, 13.924),
+    "23": (57.5, 3.825, 0.028, 1.010, 13.670),
+    "24": (82.5, 1.450, 0.028, 1.317, 16.500),
+    "25": (85.0, 1.725, 0.028, 1.247, 15.690),
+    "26": (77.5, 1.775, 0.029, 1.154, 14.674),
+    "27": (95.0, 0.250, 0.016, 0.901, 17.547),
+    "28": (0.0, 2.375, 0.027, 0.421, 7.780),
+    "29": (47.5, 1.875, 0.028, 0.359, 6.865),
+    "30": (95.0, 0.200, 0.008, 0.420, 10.320),
+    "31": (92.5, 0.425, 0.007, 0.433, 10.179),
+}
 
 
 def trial_row(job: tuple[str, str, int, str | None, tuple[str, ...]]) -> dict[str, Any]:
@@ -140,6 +174,25 @@ def background_check(
     return out
 
 
+def plot_protocol(docs: Sequence[dict[str, Any]], path: Path) -> None:
+    """Write the success-per-scenario figure of one or more protocol documents (PNG).
+
+    Later documents win where they repeat a scenario; the paper's testing rates
+    (:data:`PAPER_TESTING`) are drawn where known.
+    """
+    from nrtool.reporting.plots import fidelity_figure, save_figure
+
+    summary: dict[str, Any] = {}
+    for d in docs:
+        summary.update(d["summary"])
+    params = ", ".join(dict.fromkeys(str(d["params"]) for d in docs))
+    paper = {k: v[0] for k, v in PAPER_TESTING.items()}
+    fig = fidelity_figure(summary, paper, title=f"closed-loop success, parameter set {params}")
+    tmp = path.with_name(f".{path.name}.tmp")
+    save_figure(fig, tmp)
+    tmp.replace(path)
+
+
 def _ids(text: str) -> list[str]:
     out: list[str] = []
     for part in text.split(","):
@@ -155,8 +208,8 @@ def markdown(doc: dict[str, Any]) -> str:
         f"{doc['trials']} SNN trials and {doc['baseline_trials']} baseline trials per scenario",
         "",
         "| scenario | S (SNN) | 95 % CI | N_coll | T [s] | l_Y [m] | d_G [m] | timeouts | "
-        "S (base) | N_coll (base) | T/T_base | l_Y/l_base |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "S (base) | N_coll (base) | T/T_base | l_Y/l_base | S (paper) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for sid, d in doc["summary"].items():
         s = d.get("snn")
@@ -175,6 +228,7 @@ def markdown(doc: dict[str, Any]) -> str:
             f"{s['timeouts']} | "
             + base
             + (f"{d['T_ratio']:.2f} | {d['l_Y_ratio']:.2f} |" if "T_ratio" in d else "- | - |")
+            + (f" {PAPER_TESTING[sid][0]:.1f} % |" if sid in PAPER_TESTING else " - |")
         )  # fmt: skip
     return "\n".join(lines) + "\n"
 
@@ -199,8 +253,16 @@ def main(argv: Sequence[str] | None = None) -> None:
         "--background", action="store_true",
         help="only measure SNN input with and without the obstacles (background_check)",
     )  # fmt: skip
+    ap.add_argument("--plot", type=Path, default=None, help="also write the success figure (PNG)")
+    ap.add_argument(
+        "--replot", type=Path, nargs="+", default=None,
+        help="only draw the success figure of existing protocol JSONs into -o (PNG)",
+    )  # fmt: skip
     ap.add_argument("-o", "--output", type=Path, required=True)
     a = ap.parse_args(argv)
+    if a.replot:
+        plot_protocol([json.loads(p.read_text()) for p in a.replot], a.output)
+        return
     if a.background:
         rows = background_check(_ids(a.scenarios), a.params)
         _write_json(a.output, {"params": a.params or "default", "rows": rows})
@@ -218,6 +280,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     _write_json(a.output, doc)
     md = a.output.with_suffix(".md")
     md.write_text(markdown(doc))
+    if a.plot is not None:
+        plot_protocol([doc], a.plot)
     print(markdown(doc))
 
 

@@ -236,6 +236,45 @@ def success_rate_figure(trials: Any) -> Figure:
     return fig
 
 
+def fidelity_figure(
+    summary: Mapping[str, Any], paper: Mapping[str, float], title: str = ""
+) -> Figure:
+    """Success per scenario of a fidelity protocol run against the paper's published rates.
+
+    Args:
+        summary: ``{scenario: {"snn": {"success", "success_ci95", "n"}, ...}}``, the
+            ``summary`` of :func:`nrtool.experiments.fidelity.run_protocol` (several merged).
+        paper: the paper's success rate per scenario [%] (testing table).
+        title: figure title.
+    """
+    scen = sorted((k for k in summary if "snn" in summary[k]), key=int)
+    fig = Figure(figsize=(max(5.0, 0.42 * len(scen) + 2.0), 3.4), layout="constrained")
+    ax = fig.subplots()
+    x = np.arange(len(scen))
+    vals = [100 * summary[k]["snn"]["success"] for k in scen]
+    ci = [[100 * c for c in summary[k]["snn"]["success_ci95"]] for k in scen]
+    # clipped: at k = 0 or k = n the bound equals the rate up to rounding
+    lo = [max(0.0, v - c[0]) for v, c in zip(vals, ci, strict=True)]
+    hi = [max(0.0, c[1] - v) for v, c in zip(vals, ci, strict=True)]
+    ax.bar(x, vals, 0.6, yerr=[lo, hi], capsize=3, color="#4c72b0",
+           label="nrtool (Wilson 95 % CI)")  # fmt: skip
+    px = [i for i, k in enumerate(scen) if k in paper]
+    ax.scatter(px, [paper[scen[i]] for i in px], marker="D", color="#dd8452", zorder=3,
+               label="paper")  # fmt: skip
+    base = [i for i, k in enumerate(scen) if "none" in summary[k]]
+    if base:
+        ax.scatter(base, [100 * summary[scen[i]]["none"]["success"] for i in base], marker="x",
+                   color="#555555", zorder=3, label="nrtool baseline")  # fmt: skip
+    ax.set_xticks(x, scen)
+    ax.set_xlabel("scenario")
+    ax.set_ylabel("success rate S [%]")
+    ax.set_ylim(-3, 105)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    if title:
+        ax.set_title(title, fontsize=9)
+    return fig
+
+
 def metric_distributions_figure(
     runs: Any, metrics: Sequence[tuple[str, str]] = (("T", "T [s]"), ("l_Y", "l_Y [m]"))
 ) -> Figure:
