@@ -142,8 +142,9 @@ def background_check(
 
     Runs each scenario's first ``t_max_s`` along the (practically) unperturbed path — the
     decoder gain C_δ is set to 1e-4, so φ is ≈ 0 — once as defined and once with every obstacle
-    moved 3 m away, and returns per run the mean SNN input pixels and FST obstacle points per
-    presentation. A parameter set that suppresses the background gives ≈ 0 without the obstacle.
+    (and its scripted path) moved 3 m away, and returns per run the mean SNN input pixels and
+    FST obstacle points per presentation. A parameter set that suppresses the background gives
+    ≈ 0 without the obstacle.
     """
     from nrtool.experiments.params import resolve_params
     from nrtool.experiments.scenarios import get_scenario
@@ -157,11 +158,7 @@ def background_check(
         for label, moved in (("obstacle", False), ("background", True)):
             spec = get_scenario(sid).trial_spec()
             if moved:
-                obs = tuple(
-                    o.model_copy(update={"position": (o.position[0] + 3.0, o.position[1] + 3.0,
-                                                      o.position[2])})
-                    for o in spec.scene.obstacles
-                )  # fmt: skip
+                obs = tuple(_shifted(o, 3.0) for o in spec.scene.obstacles)
                 spec = spec.model_copy(
                     update={"scene": spec.scene.model_copy(update={"obstacles": obs})}
                 )
@@ -191,6 +188,18 @@ def plot_protocol(docs: Sequence[dict[str, Any]], path: Path) -> None:
     tmp = path.with_name(f".{path.name}.tmp")
     save_figure(fig, tmp)
     tmp.replace(path)
+
+
+def _shifted(ob: Any, d: float) -> Any:
+    """An obstacle spec moved ``d`` metres in +x and +y, with its scripted path."""
+
+    def move(p: tuple[float, float, float]) -> tuple[float, float, float]:
+        return (p[0] + d, p[1] + d, p[2])
+
+    upd: dict[str, Any] = {"position": move(ob.position)}
+    if ob.motion is not None:
+        upd["motion"] = ob.motion.model_copy(update={"end": move(ob.motion.end)})
+    return ob.model_copy(update=upd)
 
 
 def _ids(text: str) -> list[str]:

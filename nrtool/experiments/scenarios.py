@@ -14,9 +14,12 @@ Every scenario resolves to a :class:`nrtool.sim.loop.TrialSpec` through
 collides**, as in the paper:
 
 * Task 1 — a static obstacle centred 0.38 m ahead, 2 cm left and 1 cm up of the path;
-* Task 2 — the obstacle crosses the path 0.40 m ahead, from the left (+y) to the right, timed
-  with the offline baseline model (:func:`nrtool.plan.motion.simulate_offline`) so that its
-  centre is on the path when the baseline EE arrives there;
+* Task 2 — the obstacle crosses the path 0.40 m ahead, from ahead-left to behind-right on a
+  45° diagonal (``cross_angle_deg``), timed with the offline baseline model
+  (:func:`nrtool.plan.motion.simulate_offline`) so that its centre is on the path when the
+  baseline EE arrives there. Until round 4 of the fidelity report it crossed straight from the
+  left (0°): the wrist camera's view cone then contained it only once it was closer than the
+  0.1 m near plane, so no method could see it (0 SNN input pixels in every presentation);
 * Task 3 — a table (top 0.20 m) with an object at 0.72 m; the goal is 8 cm in front of and
   4 cm above the object's centre; a static box on the table 0.38 m ahead occludes it (0.42 m
   until round 4 of the fidelity report: the trailing bracelet then clipped the box's back edge
@@ -33,6 +36,7 @@ from __future__ import annotations
 
 import functools
 import itertools
+import math
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, Literal
@@ -88,6 +92,11 @@ class Geometry(StageConfig):
     )
     cross_ahead: float = Field(0.40, description="Task 2: crossing point ahead of start [m]")
     cross_end: float = Field(-0.60, description="Task 2: final y of the obstacle [m]")
+    cross_angle_deg: float = Field(
+        45.0, ge=0, lt=90,
+        description="Task 2: obstacle heading from the −y axis towards −x [deg] (0: straight "
+        "across the path; > 0: it approaches diagonally from ahead-left)",
+    )  # fmt: skip
     approach_from: float = Field(0.75, description="Task 4: obstacle start ahead of the EE [m]")
     approach_to: float = Field(-0.40, description="Task 4: obstacle end (behind the EE) [m]")
     approach_offset: tuple[float, float] = Field((0.03, 0.02), description="Task 4 (left, up) [m]")
@@ -164,12 +173,14 @@ class Scenario(StageConfig):
         elif self.task == 2:
             t_cross = _baseline_arrival_s(g.start, goal, g.cross_ahead)
             v = SPEEDS[self.speed or "medium"]
-            y0 = sy + v * t_cross
             x = sx + g.cross_ahead
+            a = math.radians(g.cross_angle_deg)
+            dx, dy = -math.sin(a), -math.cos(a)  # heading in (x, y)
+            back, past = v * t_cross, -g.cross_end  # reaches (x, sy) at t_cross, then goes on
             ob = ObstacleSpec(
                 **obst,
-                position=(x, y0, sz),
-                motion=ObstacleMotionSpec(end=(x, sy + g.cross_end, sz), speed=v),
+                position=(x - back * dx, sy - back * dy, sz),
+                motion=ObstacleMotionSpec(end=(x + past * dx, sy + past * dy, sz), speed=v),
             )
         elif self.task == 3:
             obj_x = sx + g.object_ahead

@@ -137,3 +137,14 @@ def test_task3_layout_leaves_room_to_descend_behind_the_occluder():
     _, m = _trial("3", "snn", seed=0)
     assert m["S"] == 1
     assert m["l_Y"] > 1.2 * mb["l_Y"]
+
+
+def test_the_task2_obstacle_is_seen_before_it_reaches_the_path():
+    # Round 4 of NOTE.md: with the straight (0°) crossing the obstacle entered the camera's view
+    # only inside the 0.1 m near plane, so the SNN got no input at all; on the 45° diagonal it
+    # is in view while it approaches. Grid scenario (not a testing one), v2 = no erosion.
+    from nrtool.experiments.fidelity import background_check
+
+    (row,) = background_check(["t2-empty-buckyball-white-medium"], "tuned_task1_v2", t_max_s=3.0)
+    assert row["background_input_pixels"] == 0
+    assert row["obstacle_input_pixels"] > 20
