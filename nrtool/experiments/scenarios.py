@@ -91,7 +91,11 @@ class Geometry(StageConfig):
         (0.02, 0.01), description="(left, up) offset of the obstacle from the path [m]"
     )
     cross_ahead: float = Field(0.40, description="Task 2: crossing point ahead of start [m]")
-    cross_end: float = Field(-0.60, description="Task 2: final y of the obstacle [m]")
+    cross_end: float = Field(
+        -0.60,
+        description="Task 2: minus the distance the obstacle goes on past the path along its "
+        "heading [m] (at cross_angle_deg = 0: its final y)",
+    )
     cross_angle_deg: float = Field(
         45.0, ge=0, lt=90,
         description="Task 2: obstacle heading from the −y axis towards −x [deg] (0: straight "
