@@ -71,3 +71,25 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             item.add_marker(pytest.mark.skip(reason="needs the 'distributed' extra (ray)"))
         if "realdata" in item.keywords and not REALDATA.exists():
             item.add_marker(pytest.mark.skip(reason=f"{REALDATA} is absent"))
+
+
+@pytest.fixture
+def cli(capsys: pytest.CaptureFixture[str]) -> Any:
+    """Run ``nrtool`` in-process: ``cli("inspect", path)`` or ``cli([...])`` → (code, out, err).
+
+    typer exits through SystemExit on success too, and ``main()`` exits 1 on an NrtoolError;
+    the exit code is returned instead, with the captured stdout and stderr.
+    """
+    from nrtool.cli import main
+
+    def run(*args: Any) -> tuple[int, str, str]:
+        argv = [str(a) for a in (args[0] if len(args) == 1 and isinstance(args[0], list) else args)]
+        code = 0
+        try:
+            main(argv)
+        except SystemExit as ex:
+            code = int(ex.code or 0)
+        cap = capsys.readouterr()
+        return code, cap.out, cap.err
+
+    return run

@@ -7,7 +7,6 @@ import json
 import numpy as np
 import pytest
 
-from nrtool.cli import main
 from nrtool.core.events import EventArray
 from nrtool.core.frames import FrameStream
 from nrtool.core.geometry import SensorGeometry
@@ -15,16 +14,6 @@ from nrtool.io import open_recording
 from nrtool.io.aedat import Aedat4Writer
 
 S = SensorGeometry(346, 260)
-
-
-def _run(capsys, *args):
-    try:
-        main(list(args))
-        code = 0
-    except SystemExit as ex:  # typer exits on success too; main() exits 1 on NrtoolError
-        code = ex.code or 0
-    out = capsys.readouterr()
-    return code, out.out, out.err
 
 
 @pytest.fixture
@@ -45,9 +34,9 @@ def sample(tmp_path):
     return path, ev, fr
 
 
-def test_inspect_json_schema(capsys, sample):
+def test_inspect_json_schema(sample, cli):
     path, ev, _fr = sample
-    code, out, _ = _run(capsys, "inspect", str(path), "--json")
+    code, out, _ = cli("inspect", str(path), "--json")
     assert code == 0
     obj = json.loads(out)
     assert obj["path"] == str(path)
@@ -80,8 +69,8 @@ def test_inspect_json_schema(capsys, sample):
     )
 
 
-def test_inspect_table(capsys, sample):
-    code, out, _ = _run(capsys, "inspect", str(sample[0]))
+def test_inspect_table(sample, cli):
+    code, out, _ = cli("inspect", str(sample[0]))
     assert code == 0
     assert "events" in out
     assert "frames" in out
@@ -89,10 +78,10 @@ def test_inspect_table(capsys, sample):
 
 
 @pytest.mark.parametrize("suffix", [".h5", ".aedat4", ".mcap"])
-def test_convert_round_trip(capsys, tmp_path, sample, suffix):
+def test_convert_round_trip(tmp_path, sample, suffix, cli):
     path, ev, fr = sample
     out = tmp_path / f"out{suffix}"
-    code, _, err = _run(capsys, "convert", str(path), "-o", str(out), "-q")
+    code, _, err = cli("convert", str(path), "-o", str(out), "-q")
     assert code == 0, err
     assert "wrote" in err
     assert "20,000 events" in err
@@ -104,11 +93,10 @@ def test_convert_round_trip(capsys, tmp_path, sample, suffix):
     assert not list(tmp_path.glob(".*partial"))
 
 
-def test_convert_window_relative_to_start(capsys, tmp_path, sample):
+def test_convert_window_relative_to_start(tmp_path, sample, cli):
     path, ev, _ = sample
     out = tmp_path / "w.h5"
-    code, _, _ = _run(
-        capsys,
+    code, _, _ = cli(
         "convert",
         str(path),
         "-o",
@@ -128,51 +116,45 @@ def test_convert_window_relative_to_start(capsys, tmp_path, sample):
     assert got.equals(ev.window(t0 + 500_000, t0 + 1_000_000))
 
 
-def test_convert_errors(capsys, tmp_path, sample):
+def test_convert_errors(tmp_path, sample, cli):
     path = sample[0]
-    code, _, err = _run(capsys, "convert", str(path), "-o", str(tmp_path / "x.txt"))
+    code, _, err = cli("convert", str(path), "-o", str(tmp_path / "x.txt"))
     assert code == 1
     assert "unknown output format '.txt'" in err
-    code, _, err = _run(
-        capsys, "convert", str(path), "-o", str(tmp_path / "x.h5"), "--stream", "nope"
-    )
+    code, _, err = cli("convert", str(path), "-o", str(tmp_path / "x.h5"), "--stream", "nope")
     assert code == 1
     assert "no stream 'nope'" in err
-    code, _, err = _run(
-        capsys, "convert", str(tmp_path / "missing.bag"), "-o", str(tmp_path / "y.h5")
-    )
+    code, _, err = cli("convert", str(tmp_path / "missing.bag"), "-o", str(tmp_path / "y.h5"))
     assert code == 1
     assert "no such file" in err
-    code, _, err = _run(
-        capsys, "convert", str(path), "-o", str(tmp_path / "z.h5"), "--start", "2", "--stop", "1"
+    code, _, err = cli(
+        "convert", str(path), "-o", str(tmp_path / "z.h5"), "--start", "2", "--stop", "1"
     )
     assert code == 1
     assert "--stop" in err
-    code, _, _ = _run(capsys, "convert", str(path))
+    code, _, _ = cli("convert", str(path))
     assert code == 2
     assert not (tmp_path / "x.h5").exists()
     assert not list(tmp_path.glob(".*partial"))
 
 
-def test_inspect_errors(capsys, tmp_path):
+def test_inspect_errors(tmp_path, cli):
     (tmp_path / "e.aedat4").write_bytes(b"")
-    code, _, err = _run(capsys, "inspect", str(tmp_path / "e.aedat4"))
+    code, _, err = cli("inspect", str(tmp_path / "e.aedat4"))
     assert code == 1
     assert "empty file" in err
     assert "Traceback" not in err
     (tmp_path / "c.aedat4").write_bytes(b"#!AER-DAT4.0\r\n\xff\xff")
-    code, _, err = _run(capsys, "inspect", str(tmp_path / "c.aedat4"))
+    code, _, err = cli("inspect", str(tmp_path / "c.aedat4"))
     assert code == 1
     assert "c.aedat4" in err
     assert "Traceback" not in err
 
 
-def test_convert_is_deterministic(capsys, tmp_path, sample):
+def test_convert_is_deterministic(tmp_path, sample, cli):
     path = sample[0]
     for name in ("a", "b"):
-        code, _, _ = _run(
-            capsys, "convert", str(path), "-o", str(tmp_path / f"{name}.aedat4"), "-q"
-        )
+        code, _, _ = cli("convert", str(path), "-o", str(tmp_path / f"{name}.aedat4"), "-q")
         assert code == 0
     assert (tmp_path / "a.aedat4").read_bytes() == (tmp_path / "b.aedat4").read_bytes()
 
@@ -210,16 +192,16 @@ REAL = [
 
 @pytest.mark.realdata
 @pytest.mark.parametrize("rel", REAL)
-def test_inspect_and_convert_every_real_file(capsys, realdata, tmp_path, rel):
+def test_inspect_and_convert_every_real_file(realdata, tmp_path, rel, cli):
     path = realdata.path(rel)
     if rel.startswith("video/"):
         pytest.importorskip("nrtool.io.video")
-    code, out, err = _run(capsys, "inspect", str(path), "--json")
+    code, out, err = cli("inspect", str(path), "--json")
     assert code == 0, err
     streams = json.loads(out)["streams"]
     has_data = any(s["kind"] in ("events", "frames") for s in streams)
     dst = tmp_path / "out.h5"
-    code, _, err = _run(capsys, "convert", str(path), "-o", str(dst), "-q")
+    code, _, err = cli("convert", str(path), "-o", str(dst), "-q")
     if not has_data:
         assert code == 1
         assert "nothing to convert" in err

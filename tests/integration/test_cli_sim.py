@@ -5,42 +5,30 @@ import sys
 import numpy as np
 import pytest
 
-from nrtool.cli import main
 
-
-def _run(capsys, args):
-    code = 0
-    try:
-        main(args)
-    except SystemExit as e:
-        code = int(e.code or 0)
-    out = capsys.readouterr()
-    return code, out.out, out.err
-
-
-def test_scenarios_json(capsys):
-    code, out, _ = _run(capsys, ["scenarios", "--json"])
+def test_scenarios_json(cli):
+    code, out, _ = cli(["scenarios", "--json"])
     assert code == 0
     doc = json.loads(out)
     assert len(doc["scenarios"]) == 32
     assert doc["task_variables"]["n_grid"] == 416
-    code, out, _ = _run(capsys, ["scenarios", "--json", "--grid"])
+    code, out, _ = cli(["scenarios", "--json", "--grid"])
     assert len(json.loads(out)["scenarios"]) == 32 + 416
 
 
-def test_scenarios_table(capsys):
-    code, out, _ = _run(capsys, ["scenarios"])
+def test_scenarios_table(cli):
+    code, out, _ = cli(["scenarios"])
     assert code == 0
     assert "testing" in out
     assert "416" in out
 
 
 @pytest.mark.sim
-def test_replay_trial_writes_artefacts(capsys, tmp_path, monkeypatch):
+def test_replay_trial_writes_artefacts(tmp_path, monkeypatch, cli):
     monkeypatch.setenv("NRTOOL_CACHE_DIR", str(tmp_path / "cache"))
     out_dir = tmp_path / "trial"
-    code, out, err = _run(
-        capsys, ["replay-trial", "--scenario", "15", "--seed", "2", "-o", str(out_dir), "--json"]
+    code, out, err = cli(
+        ["replay-trial", "--scenario", "15", "--seed", "2", "-o", str(out_dir), "--json"]
     )
     assert code == 0, err
     metrics = json.loads(out)
@@ -59,41 +47,40 @@ def test_replay_trial_writes_artefacts(capsys, tmp_path, monkeypatch):
     assert not list(out_dir.glob(".*tmp"))
 
 
-def test_replay_trial_errors(capsys, tmp_path):
-    code, _, err = _run(capsys, ["replay-trial", "--scenario", "99", "-o", str(tmp_path)])
+def test_replay_trial_errors(tmp_path, cli):
+    code, _, err = cli(["replay-trial", "--scenario", "99", "-o", str(tmp_path)])
     assert code == 1
     assert "unknown scenario" in err
-    code, _, err = _run(
-        capsys, ["replay-trial", "--scenario", "12", "-o", str(tmp_path), "--feedback", "snnx"]
+    code, _, err = cli(
+        ["replay-trial", "--scenario", "12", "-o", str(tmp_path), "--feedback", "snnx"]
     )
     assert code == 1
     assert "feedback mode 'snnx'" in err
-    code, _, err = _run(capsys, ["replay-trial", "-o", str(tmp_path / "x"), "--feedback", "snn"])
+    code, _, err = cli(["replay-trial", "-o", str(tmp_path / "x"), "--feedback", "snn"])
     assert code == 1
     assert "--scenario is required" in err
-    code, _, err = _run(
-        capsys,
+    code, _, err = cli(
         ["replay-trial", "--scenario", "12", "-o", str(tmp_path), "--set", "emulate.thetaa=3"],
     )
     assert code == 1
     assert "emulate" in err
     assert "unknown key" in err
-    code, _, err = _run(
-        capsys, ["replay-trial", "--scenario", "12", "-o", str(tmp_path), "--params", "nope"]
+    code, _, err = cli(
+        ["replay-trial", "--scenario", "12", "-o", str(tmp_path), "--params", "nope"]
     )
     assert code == 1
     assert "--params 'nope'" in err
-    code, _, err = _run(
-        capsys, ["replay-trial", "--scenario", "12", "-o", str(tmp_path), "--set", "motion.x=1"]
+    code, _, err = cli(
+        ["replay-trial", "--scenario", "12", "-o", str(tmp_path), "--set", "motion.x=1"]
     )
     assert code == 1
     assert "--set motion.x: unknown key" in err
-    code, _, _ = _run(capsys, ["replay-trial"])
+    code, _, _ = cli(["replay-trial"])
     assert code == 2
 
 
 @pytest.mark.sim
-def test_replay_trial_snn_recording_and_from_recording(capsys, tmp_path, monkeypatch):
+def test_replay_trial_snn_recording_and_from_recording(tmp_path, monkeypatch, cli):
     monkeypatch.setenv("NRTOOL_CACHE_DIR", str(tmp_path / "cache"))
     out_dir = tmp_path / "snn"
     args = [
@@ -101,7 +88,7 @@ def test_replay_trial_snn_recording_and_from_recording(capsys, tmp_path, monkeyp
         "-o", str(out_dir), "--set", "motion.timeout_s=1.0", "--set", "emulate.theta=30",
         "--set", "snn.erosion=0",
     ]  # fmt: skip
-    code, out, err = _run(capsys, args)
+    code, out, err = cli(args)
     assert code == 0, err
     assert "feedback snn" in out
     doc = json.loads((out_dir / "metrics.json").read_text())
@@ -110,30 +97,28 @@ def test_replay_trial_snn_recording_and_from_recording(capsys, tmp_path, monkeyp
     assert doc["compute_times"]["snn"]["calls"] == doc["presentations"]
     assert doc["presentations"] == doc["perception_calls"] - 1  # the first has one frame
     # a finished directory is not overwritten without --force
-    code, _, err = _run(capsys, args)
+    code, _, err = cli(args)
     assert code == 1
     assert "--force" in err
-    code, _, err = _run(capsys, [*args, "--force"])
+    code, _, err = cli([*args, "--force"])
     assert code == 0, err
     # the recording is read back by inspect and snn
-    code, out, err = _run(capsys, ["inspect", str(out_dir / "recording.h5")])
+    code, out, err = cli(["inspect", str(out_dir / "recording.h5")])
     assert code == 0, err
     assert "frames" in out
-    code, _, err = _run(
-        capsys, ["snn", str(out_dir / "recording.h5"), "--frames", "-o", str(tmp_path / "s.h5")]
+    code, _, err = cli(
+        ["snn", str(out_dir / "recording.h5"), "--frames", "-o", str(tmp_path / "s.h5")]
     )
     assert code == 0, err
-    code, out, err = _run(
-        capsys,
-        ["replay-trial", "--from-recording", str(out_dir / "trajectory.h5"),
+    code, out, err = cli(["replay-trial", "--from-recording", str(out_dir / "trajectory.h5"),
          "-o", str(tmp_path / "rep"), "--json"],
     )  # fmt: skip
     assert code == 0, err
     assert json.loads(out) == doc["metrics"]
 
 
-def test_bench_trial_is_registered(capsys):
-    code, out, _ = _run(capsys, ["bench", "--help"])
+def test_bench_trial_is_registered(cli):
+    code, out, _ = cli(["bench", "--help"])
     assert code == 0
     assert "trial" in out
 

@@ -15,7 +15,6 @@ from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Writer2
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from nrtool.cli import main
 from nrtool.errors import ReaderError
 from nrtool.experiments.replay import load_pose_recording, replay_recording
 from nrtool.experiments.scenarios import get_scenario
@@ -156,30 +155,20 @@ def test_tf_streams_need_and_follow_a_child_frame(tmp_path, assets):
     assert meta["obstacle_topic"] == "/obstacle/point"
 
 
-def _run(capsys, args):
-    code = 0
-    try:
-        main(args)
-    except SystemExit as e:
-        code = int(e.code or 0)
-    cap = capsys.readouterr()
-    return code, cap.out, cap.err
-
-
-def test_cli_replays_a_bag_and_reports_bad_topics(tmp_path, capsys):
+def test_cli_replays_a_bag_and_reports_bad_topics(tmp_path, cli):
     path = _write(tmp_path, "ros1", kind="tf")
     args = ["replay-trial", "--from-recording", str(path), "--scenario", "15", "--no-plot"]
-    code, out, err = _run(
-        capsys, [*args, "--ee-topic", "/tf@tool_frame", "-o", str(tmp_path / "r1"), "--json"]
+    code, out, err = cli(
+        [*args, "--ee-topic", "/tf@tool_frame", "-o", str(tmp_path / "r1"), "--json"]
     )
     assert code == 0, err
     assert json.loads(out)["N_collisions"] >= 1
     # a TF bag without --ee-topic: two pose topics and neither is named like an EE
-    code, _, err = _run(capsys, [*args, "-o", str(tmp_path / "r2")])
+    code, _, err = cli([*args, "-o", str(tmp_path / "r2")])
     assert code == 1
     assert "--ee-topic" in err and "/tf" in err and "Traceback" not in err
-    code, _, err = _run(
-        capsys, ["replay-trial", "--scenario", "15", "--ee-topic", "/x", "-o", str(tmp_path / "r3")]
+    code, _, err = cli(
+        ["replay-trial", "--scenario", "15", "--ee-topic", "/x", "-o", str(tmp_path / "r3")]
     )
     assert code == 1
     assert "--from-recording" in err
