@@ -34,9 +34,9 @@ test-all: $(STAMP)
 
 demo: $(STAMP)  ## the pipeline on bundled data: emulate, inspect, SNN + decoder, one closed-loop trial
 	$(NRTOOL) emulate datasets/synthetic/looming_box.mp4 -o $(DEMO)/looming_box_m1.h5 \
-	    --method M1 --preview $(DEMO)/looming_box_m1_preview.mp4
+	    --method M1 --preview $(DEMO)/looming_box_m1_preview.mp4 --force
 	$(NRTOOL) inspect $(DEMO)/looming_box_m1.h5
-	$(NRTOOL) snn $(DEMO)/looming_box_m1.h5 -o $(DEMO)/looming_box_snn.h5 --plot $(DEMO)/snn_plots
+	$(NRTOOL) snn $(DEMO)/looming_box_m1.h5 -o $(DEMO)/looming_box_snn.h5 --plot $(DEMO)/snn_plots --force
 	$(NRTOOL) replay-trial --scenario 12 --feedback snn --params tuned_task1_v3 --seed 0 \
 	    -o $(DEMO)/trial_s12_snn --force
 	@echo "demo outputs in $(DEMO)/"

@@ -93,3 +93,51 @@ def cli(capsys: pytest.CaptureFixture[str]) -> Any:
         return code, cap.out, cap.err
 
     return run
+
+
+#: Address-space cap for the hostile-input tests (issue 9): a few bytes of input must never
+#: make nrtool allocate more than this.
+MEMORY_CAP_BYTES = 3 * 1024**3
+
+
+@pytest.fixture
+def run_capped(tmp_path: Path) -> Any:
+    """Run Python code (or ``nrtool`` arguments) in a subprocess under a 3 GiB address-space limit.
+
+    ``run_capped(code=...)`` runs ``python -c code``; ``run_capped(argv=[...])`` runs
+    ``python -m nrtool ...``. Returns ``subprocess.CompletedProcess`` with text stdout/stderr.
+    The limit is applied with ``resource.setrlimit(RLIMIT_AS)`` in the child only, so a reader
+    that trusts a size field dies with ``MemoryError`` instead of exhausting the machine.
+    """
+    import resource
+    import subprocess
+    import sys
+
+    def _limit() -> None:  # pragma: no cover - runs in the child
+        resource.setrlimit(resource.RLIMIT_AS, (MEMORY_CAP_BYTES, MEMORY_CAP_BYTES))
+
+    def run(
+        *, code: str | None = None, argv: list[str] | None = None, timeout: float = 120.0
+    ) -> subprocess.CompletedProcess[str]:
+        if (code is None) == (argv is None):
+            raise ValueError("pass exactly one of code= or argv=")
+        cmd = (
+            [sys.executable, "-c", code]
+            if code is not None
+            else [sys.executable, "-m", "nrtool", *map(str, argv or [])]
+        )
+        env = dict(
+            os.environ, MPLBACKEND="Agg", NUMBA_DISABLE_JIT=os.environ.get("NUMBA_DISABLE_JIT", "0")
+        )
+        return subprocess.run(
+            cmd,
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            preexec_fn=_limit,
+            env=env,
+            cwd=tmp_path,
+            check=False,
+        )
+
+    return run

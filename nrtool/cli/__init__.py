@@ -3,14 +3,18 @@
 Every command parses its options, calls one importable library function and renders the result.
 Heavy dependencies are imported inside command bodies, so ``nrtool --help`` stays fast. The error
 boundary in :func:`main` turns :class:`~nrtool.errors.NrtoolError` into one red line on stderr and
-exit code 1 (``--debug`` shows the traceback); usage errors keep typer's exit code 2.
+exit code 1 (``--debug`` shows the traceback); usage errors keep typer's exit code 2. Warnings
+(reader repairs and the like) are shown as one line ``warning: FILE: what happened`` instead of
+Python's ``path.py:LINE: Category: …`` and the source line (``--debug`` keeps Python's form).
 """
 
 from __future__ import annotations
 
+import contextlib
 import sys
+import warnings
 from dataclasses import dataclass
-from typing import Annotated
+from typing import IO, Annotated
 
 import typer
 
@@ -70,12 +74,34 @@ _register()
 
 
 def _fail(message: str) -> None:
-    from rich.console import Console
-    from rich.markup import escape
+    from nrtool.cli._options import print_error
 
-    Console(stderr=True, highlight=False, soft_wrap=True).print(
-        f"[bold red]error:[/bold red] {escape(message)}"
-    )
+    print_error(message)
+
+
+def format_warning(message: Warning | str, category: type[Warning]) -> str:
+    """One line for a warning: ``warning: FILE: what happened``.
+
+    nrtool's own warnings (``ReaderWarning`` …) already start with the file they concern; any
+    other category is named, since its text alone may not say where it comes from.
+    """
+    text = " ".join(str(message).split())
+    if not category.__module__.startswith("nrtool"):
+        text = f"{category.__name__}: {text}"
+    return f"warning: {text}"
+
+
+def _show_warning(
+    message: Warning | str,
+    category: type[Warning],
+    filename: str,  # warnings.showwarning's signature
+    lineno: int,
+    file: IO[str] | None = None,
+    line: str | None = None,
+) -> None:
+    out = sys.stderr if file is None else file
+    with contextlib.suppress(OSError):  # stderr closed (its reader went away): nothing to tell
+        out.write(format_warning(message, category) + "\n")
 
 
 def main(argv: list[str] | None = None, *, root: typer.Typer | None = None) -> None:
@@ -88,7 +114,10 @@ def main(argv: list[str] | None = None, *, root: typer.Typer | None = None) -> N
     args = sys.argv[1:] if argv is None else argv
     debug = "--debug" in args
     try:
-        (root or app)(args=args, prog_name="nrtool")
+        with warnings.catch_warnings():
+            if not debug:
+                warnings.showwarning = _show_warning
+            (root or app)(args=args, prog_name="nrtool")
     except NrtoolError as err:
         if debug:
             raise

@@ -9,6 +9,7 @@ from typing import Annotated, Any
 import typer
 
 from nrtool.cli._options import (
+    MAX_SIDE,
     JsonOpt,
     SeedOpt,
     SetOpt,
@@ -16,6 +17,9 @@ from nrtool.cli._options import (
     StopOpt,
     console,
     err_console,
+    float_range,
+    int_range,
+    size_check,
 )
 
 __all__ = ["register"]
@@ -58,23 +62,28 @@ def compare_cmd(
         float | None,
         typer.Option(
             "--target-rate",
-            help="Events/s to calibrate to (--calibrate rate without a reference).",
+            help="Events/s to calibrate to (--calibrate rate without a reference); > 0.",
             show_default=False,
+            callback=float_range("--target-rate", 0.0, 1e12, lo_open=True, unit="events/s"),
         ),
     ] = None,
     size: Annotated[
         str | None,
         typer.Option(
             "--size",
-            help="Output grid WIDTHxHEIGHT (OR-pooled); default: the frame size.",
+            help="Output grid WIDTHxHEIGHT (OR-pooled); default: the frame size. Each side at "
+            "most 8192.",
             show_default=False,
+            callback=size_check(),
         ),
     ] = None,
     pool: Annotated[
         int,
         typer.Option(
             "--pool",
-            help="Pool N×N blocks before the agreement metrics (tolerates misalignment).",
+            help="Pool N×N blocks before the agreement metrics (tolerates misalignment); "
+            f"1 to {MAX_SIDE}.",
+            callback=int_range("--pool", 1, MAX_SIDE),
         ),
     ] = 1,
     start: StartOpt = None,
@@ -82,7 +91,12 @@ def compare_cmd(
     set_: SetOpt = None,
     seed: SeedOpt = 0,
     tolerance: Annotated[
-        float, typer.Option("--tolerance", help="Relative tolerance of the calibration.")
+        float,
+        typer.Option(
+            "--tolerance",
+            help="Relative tolerance of the calibration, in (0, 1].",
+            callback=float_range("--tolerance", 0.0, 1.0, lo_open=True),
+        ),
     ] = 0.02,
     force: Annotated[
         bool, typer.Option("--force", help="Overwrite existing result files.")
@@ -98,8 +112,9 @@ def compare_cmd(
     correlation of per-pixel net polarity, IoU / precision / recall of active pixels, polarity
     agreement and the event-count ratio; a pairwise agreement matrix between methods. Writes
     summary.json, per_interval.csv and figures into the output folder. --set takes
-    METHOD.KEY=VALUE, e.g. --set m1.theta=30.
+    METHOD.KEY=VALUE, e.g. --set m1.theta=30. The output folder must not hold the input.
     """
+    from nrtool.cli._paths import Out, check_paths
     from nrtool.core.geometry import parse_size
     from nrtool.errors import ConfigError
     from nrtool.experiments.compare import (
@@ -110,18 +125,15 @@ def compare_cmd(
         write_results,
     )
 
-    out_size = None
-    if size is not None:
-        try:
-            out_size = parse_size(size)
-        except ValueError as err:
-            msg = f"--size: {err}"
-            raise ConfigError(msg) from None
+    # The folder's own rule (below): its result files are replaced only with --force.
+    check_paths(
+        {"INPUT": input_path, "--reference": reference},
+        [Out("-o", output, folder=True)],
+        force=None,
+    )
+    out_size = parse_size(size) if size is not None else None  # checked by size_check
     if calibrate not in CALIBRATE_MODES:
         msg = f"--calibrate: expected one of {', '.join(CALIBRATE_MODES)}, got {calibrate!r}"
-        raise ConfigError(msg)
-    if pool < 1:
-        msg = f"--pool must be >= 1, got {pool}"
         raise ConfigError(msg)
     if not force:
         # Refuse before any work: an existing result is never replaced silently.

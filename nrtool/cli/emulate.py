@@ -8,7 +8,23 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from nrtool.cli._options import SeedOpt, SetOpt, StartOpt, StopOpt, console, progress
+from nrtool.cli._options import (
+    MAX_ERODE,
+    MAX_FPS,
+    MIN_FPS,
+    Compression,
+    CompressionOpt,
+    ForceOpt,
+    SeedOpt,
+    SetOpt,
+    StartOpt,
+    StopOpt,
+    console,
+    float_range,
+    int_range,
+    progress,
+    size_check,
+)
 
 if TYPE_CHECKING:
     from rich.progress import Progress, TaskID
@@ -58,6 +74,7 @@ def emulate_cmd(
             help="Threshold θ; default per method: M0-M2 28, M3 0.20, M4 0.25, M5 12 (>= 4), "
             "dvs 0.2 (ln units).",
             show_default=False,
+            callback=float_range("--theta"),
         ),
     ] = None,
     erosion: Annotated[
@@ -65,7 +82,9 @@ def emulate_cmd(
         typer.Option(
             "--erosion",
             help="Binary-erosion structure size s_BE at the input resolution; 0 or 1 = off. "
-            "Default 0: the raw emulator output (the SNN node applies its own s_BE = 2, stage E').",
+            "Default 0: the raw emulator output (the SNN node applies its own s_BE = 2, stage E'). "
+            f"At most {MAX_ERODE}.",
+            callback=int_range("--erosion", 0, MAX_ERODE),
         ),
     ] = 0,
     size: Annotated[
@@ -73,8 +92,9 @@ def emulate_cmd(
         typer.Option(
             "--size",
             help="Output sensor WIDTHxHEIGHT (e.g. 160x120), OR-pooled before events are made; "
-            "default: the input resolution.",
+            "default: the input resolution. Each side at most 8192.",
             show_default=False,
+            callback=size_check(),
         ),
     ] = None,
     resize: Annotated[
@@ -87,8 +107,10 @@ def emulate_cmd(
         typer.Option(
             "--fps",
             help="Frame rate for index-based timestamps: overrides a video's container times; "
-            "image folders without a timestamps file default to 30.",
+            f"image folders without a timestamps file default to 30. Range [{MIN_FPS:g}, "
+            f"{MAX_FPS:g}].",
             show_default=False,
+            callback=float_range("--fps", MIN_FPS, MAX_FPS, unit="frames/s"),
         ),
     ] = None,
     seed: SeedOpt = 0,
@@ -103,10 +125,13 @@ def emulate_cmd(
         Path | None,
         typer.Option(
             "--images",
-            help="Also write PNG event images (255 ON, 0 OFF, 128 none).",
+            help="Also write PNG event images (255 ON, 0 OFF, 128 none) and their "
+            "timestamps.txt into this folder.",
             show_default=False,
         ),
     ] = None,
+    compression: CompressionOpt = Compression.blosc_lz4,
+    force: ForceOpt = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
     """Emulate event-camera output from frames and write nrtool HDF5 events.
@@ -114,21 +139,27 @@ def emulate_cmd(
     M0-M5 give one event per event-image pixel, stamped with the current frame's time; dvs
     interpolates timestamps between frames. Every parameter is stored in the file's attributes.
     With --config, the method and parameters come from a recipe file; the command line wins.
+    Outputs never replace the input or each other; an existing output (or event images in the
+    --images folder) is replaced only with --force, once the new one is complete.
     """
+    from nrtool.cli._paths import Out, check_paths
     from nrtool.core.geometry import parse_size
     from nrtool.emulate.job import emulate_file, load_emulate_recipe, resolve_recipe
     from nrtool.errors import ConfigError
 
+    check_paths(
+        {"INPUT": input_path, "--config": config},
+        [
+            Out("-o", output),
+            Out("--preview", preview),
+            Out("--images", images, folder=True, names=("event_*.png", "timestamps.txt")),
+        ],
+        force=force,
+    )
     recipe = load_emulate_recipe(config) if config is not None else None
     method, params = resolve_recipe(recipe, method)
 
-    out_size = None
-    if size is not None:
-        try:
-            out_size = parse_size(size)
-        except ValueError as err:
-            msg = f"--size: {err}"
-            raise ConfigError(msg) from None
+    out_size = parse_size(size) if size is not None else None  # checked by size_check
     if resize not in ("max", "nearest", "linear_label"):
         msg = f"--resize: expected max, nearest or linear_label, got {resize!r}"
         raise ConfigError(msg)
@@ -162,6 +193,8 @@ def emulate_cmd(
             images_dir=images,
             on_start=begin,
             on_progress=advance,
+            compression=compression.value,
+            overwrite=force,
         )
     s = summary
     con = console()

@@ -12,7 +12,16 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from nrtool.cli._options import JsonOpt, console, err_console, progress
+from nrtool.cli._options import (
+    Compression,
+    CompressionOpt,
+    ForceOpt,
+    JsonOpt,
+    console,
+    err_console,
+    float_range,
+    progress,
+)
 
 if TYPE_CHECKING:
     from nrtool.io.base import StreamInfo
@@ -48,6 +57,7 @@ def _row(s: StreamInfo) -> list[str]:
         "-" if s.count is None else f"{s.count:,}",
         str(s.sensor) if s.sensor else "-",
         f"{_fmt_t(s.t_start_us)} … {_fmt_t(s.t_end_us)}",
+        str(s.extra.get("time_source", "-")),
         "-" if dur is None else f"{dur:.3f}",
         rate,
         onoff,
@@ -62,8 +72,11 @@ def inspect_cmd(
     ] = False,
 ) -> None:
     """List the streams (topics) of a recording: type, count, size, time range, rate, ON/OFF."""
+    from nrtool.cli._paths import check_paths
     from nrtool.io import open_recording
     from nrtool.io.convert import summarize
+
+    check_paths({"PATH": path}, [], force=None)  # a FIFO or device would block the reader
 
     with open_recording(path) as rec:
         streams = summarize(rec, full=not quick)
@@ -90,6 +103,7 @@ def inspect_cmd(
         ("count", "right"),
         ("size", "right"),
         ("t range (s)", "right"),
+        ("time from", "left"),
         ("duration (s)", "right"),
         ("mean rate", "right"),
         ("ON/OFF %", "right"),
@@ -97,17 +111,23 @@ def inspect_cmd(
         table.add_column(col, justify=just, no_wrap=col in ("stream", "count", "size"))  # type: ignore[arg-type]
     for s in streams:
         table.add_row(*_row(s))
+    notes = sorted({str(s.extra["bag_piece"]) for s in streams if s.extra.get("bag_piece")})
     if not streams:
         table.caption = "no streams"
+    elif notes:
+        table.caption = "; ".join(notes)
     out.print(table)
 
 
 def _json_extra(s: StreamInfo) -> dict[str, Any]:
     out: dict[str, Any] = {}
-    for k in ("encoding", "messages", "source", "camera"):
+    for k in ("encoding", "messages", "source", "camera", "time_source", "time_note", "bag_piece"):
         v = s.extra.get(k)
         if isinstance(v, (str, int, float)) and not isinstance(v, bool):
             out[k] = v
+    log_range = s.extra.get("log_time_range_us")
+    if isinstance(log_range, (list, tuple)) and len(log_range) == 2:
+        out["log_time_range_us"] = [int(v) for v in log_range]
     return out
 
 
@@ -119,22 +139,37 @@ def convert_cmd(
     stream: StreamOpt = None,
     start: Annotated[
         float | None,
-        typer.Option("--start", help="Window start, seconds from the recording start."),
+        typer.Option(
+            "--start",
+            help="Window start, seconds from the recording start (>= 0).",
+            callback=float_range("--start", 0.0, unit="s"),
+        ),
     ] = None,
     stop: Annotated[
         float | None,
-        typer.Option("--stop", help="Window stop (exclusive), seconds from the recording start."),
+        typer.Option(
+            "--stop",
+            help="Window stop (exclusive), seconds from the recording start (> 0).",
+            callback=float_range("--stop", 0.0, lo_open=True, unit="s"),
+        ),
     ] = None,
     no_frames: Annotated[
         bool, typer.Option("--no-frames", help="Convert the events only.")
     ] = False,
+    compression: CompressionOpt = Compression.blosc_lz4,
+    force: ForceOpt = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
     """Convert a recording (streamed) into nrtool HDF5, AEDAT 4 or MCAP (ROS2 dvs_msgs).
 
     --start/--stop are seconds relative to the recording start (its earliest timestamp).
+    The output never replaces the input; an existing output is replaced only with --force,
+    once the new one is complete. --compression applies to HDF5 outputs.
     """
+    from nrtool.cli._paths import Out, check_paths
     from nrtool.io.convert import convert
+
+    check_paths({"SRC": src}, [Out("-o", output)], force=force)
 
     with progress(transient=True, disable=quiet) as bar:
         task = bar.add_task("converting", total=None)
@@ -146,6 +181,7 @@ def convert_cmd(
             stop_s=stop,
             frames=not no_frames,
             on_events=lambda n: bar.advance(task, n),
+            compression=compression.value,
         )
     parts = [f"{res.n_events:,} events" + (f" ({res.events_stream})" if res.events_stream else "")]
     if res.frames_stream is not None:

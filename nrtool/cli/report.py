@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from nrtool.cli._options import console
+from nrtool.cli._options import ForceOpt, console
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -35,6 +35,12 @@ ByOpt = Annotated[
     ),
 ]
 _TABLES = ("auto", "trials", "compute", "summary")
+#: the figures ``report plot`` writes (``--force`` replaces existing ones)
+FIGURES = ("success_rate.png", "T_l_Y.png", "compute_times.png", "*_vs_*.png")
+
+
+def _inputs(run_dirs: list[Path]) -> dict[str, Path | None]:
+    return {f"RUN_DIR {k + 1}": p for k, p in enumerate(run_dirs)}
 
 
 def _atomic_write(path: Path, text: str) -> None:
@@ -85,13 +91,16 @@ def table_cmd(
         ),
     ] = "auto",
     by: ByOpt = None,
+    force: ForceOpt = False,
 ) -> None:
     """Paper-style tables: success rate with Wilson 95 % CI, T, l_Y, N_coll, d_G, speed, ζ̇, ratios.
 
     For closed-loop trials: one row per scenario and feedback mode (plus an "all" row); the
     compute table gives the mean time per call of each stage. For snn/emulate runs: mean ± std
     per swept combination. CSV holds one number per cell with units in the column names.
+    An existing -o file is replaced only with --force.
     """
+    from nrtool.cli._paths import Out, check_paths
     from nrtool.errors import ConfigError
     from nrtool.reporting.collect import collect_runs
     from nrtool.reporting.tables import FORMATS, render
@@ -99,6 +108,7 @@ def table_cmd(
     if fmt not in FORMATS:
         msg = f"--format {fmt!r}: expected one of {', '.join(FORMATS)}"
         raise ConfigError(msg)
+    check_paths(_inputs(run_dirs), [Out("-o", output)], force=force)
     df = collect_runs(run_dirs)
     text = render(_tables(df, which, by), fmt)
     if output is None:
@@ -164,13 +174,17 @@ def plot_cmd(
         Path, typer.Option("-o", "--output", help="Folder for the PNG figures.", show_default=False)
     ],
     by: ByOpt = None,
+    force: ForceOpt = False,
 ) -> None:
     """Figures: success rate per scenario with CI bars, T and l_Y baseline vs module, compute times.
 
     For snn/emulate runs: each metric against the first swept parameter, and compute times.
+    Existing figures in the folder are replaced only with --force.
     """
+    from nrtool.cli._paths import Out, check_paths
     from nrtool.reporting.collect import collect_runs
 
+    check_paths(_inputs(run_dirs), [Out("-o", output, folder=True, names=FIGURES)], force=force)
     df = collect_runs(run_dirs)
     paths = plot_figures(df, output, by)
     console().print(

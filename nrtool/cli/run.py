@@ -8,13 +8,16 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from nrtool.cli._options import SetOpt, console, progress
+from nrtool.cli._options import SetOpt, console, int_range, progress
 
 if TYPE_CHECKING:
     from nrtool.experiments.recipe import RunSpec
     from nrtool.experiments.runner import RecipePlan, RecipeResult
 
 __all__ = ["register"]
+
+#: at most this many worker processes (each holds a Python interpreter, numpy, torch…)
+MAX_JOBS = 256
 
 RecipeArg = Annotated[
     Path,
@@ -100,7 +103,15 @@ def run_cmd(
             show_default=False,
         ),
     ] = None,
-    jobs: Annotated[int, typer.Option("--jobs", "-j", help="Parallel runs.")] = 1,
+    jobs: Annotated[
+        int,
+        typer.Option(
+            "--jobs",
+            "-j",
+            help=f"Parallel runs, 1 to {MAX_JOBS}.",
+            callback=int_range("--jobs", 1, MAX_JOBS),
+        ),
+    ] = 1,
     engine: Annotated[
         str, typer.Option("--engine", help="local (process pool) or ray (distributed extra).")
     ] = "local",
@@ -113,15 +124,18 @@ def run_cmd(
     """Run a recipe: every run of its sweep into a resumable, content-addressed directory.
 
     Finished runs (with metrics.json) are skipped, so an interrupted sweep resumes where it
-    stopped; --force reruns them. Exit code 1 when any run failed.
+    stopped; --force reruns them. Exit code 1 when any run failed. The recipe directory must
+    not hold the recipe file.
     """
     from contextlib import ExitStack
 
+    from nrtool.cli._paths import Out, check_paths
     from nrtool.errors import NrtoolError
     from nrtool.experiments.parallel import check_engine
     from nrtool.experiments.recipe import load_recipe
     from nrtool.experiments.runner import plan_recipe, run_recipe
 
+    check_paths({"RECIPE": recipe}, [Out("-o", output, folder=True)], force=None)
     check_engine(engine, jobs)
     rec = load_recipe(recipe, set_ or [])
     if dry_run:
@@ -158,7 +172,10 @@ def run_cmd(
 
 def validate_cmd(recipe: RecipeArg, set_: SetOpt = None) -> None:
     """Validate a recipe and every stage parameter it names; print the number of runs."""
+    from nrtool.cli._paths import check_paths
     from nrtool.experiments.recipe import expand_recipe, load_recipe, recipe_hash
+
+    check_paths({"RECIPE": recipe}, [], force=None)
 
     rec = load_recipe(recipe, set_ or [])
     runs = expand_recipe(rec)

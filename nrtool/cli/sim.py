@@ -8,7 +8,14 @@ from typing import Annotated
 
 import typer
 
-from nrtool.cli._options import JsonOpt, SeedOpt, SetOpt, console
+from nrtool.cli._options import (
+    Compression,
+    CompressionOpt,
+    JsonOpt,
+    SeedOpt,
+    SetOpt,
+    console,
+)
 
 __all__ = ["register"]
 
@@ -23,12 +30,15 @@ def scenarios(
     ] = None,
 ) -> None:
     """List the paper's scenarios 0-31 (with roles), custom ones and the task variables."""
+    from nrtool.cli._paths import check_paths
     from nrtool.experiments.scenarios import (
         grid_scenarios,
         load_scenarios_toml,
         paper_scenarios,
         task_variables,
     )
+
+    check_paths({"--scenarios-file": scenarios_file}, [], force=None)
 
     custom = load_scenarios_toml(scenarios_file) if scenarios_file else ()
     items = [*paper_scenarios(), *custom, *(grid_scenarios() if grid else ())]
@@ -96,6 +106,7 @@ def replay_trial(
     no_record: Annotated[
         bool, typer.Option("--no-record", help="Skip recording.h5 (frames and events).")
     ] = False,
+    compression: CompressionOpt = Compression.blosc_lz4,
     from_recording: Annotated[
         Path | None,
         typer.Option(
@@ -125,8 +136,25 @@ def replay_trial(
     no_plot: Annotated[bool, typer.Option("--no-plot", help="Skip the 3D plot.")] = False,
     as_json: JsonOpt = False,
 ) -> None:
-    """Replay one closed-loop trial in pybullet; write metrics, trajectory, recording and a plot."""
+    """Replay one closed-loop trial in pybullet; write metrics, trajectory, recording and a plot.
+
+    The output folder must not be, or hold, an input (--baseline, --from-recording, …); a
+    finished output folder is replaced only with --force.
+    """
+    from nrtool.cli._paths import Out, check_paths
     from nrtool.errors import ConfigError
+
+    params_file = Path(params) if params is not None and params.endswith(".toml") else None
+    check_paths(
+        {
+            "--scenarios-file": scenarios_file,
+            "--params": params_file,
+            "--baseline": baseline,
+            "--from-recording": from_recording,
+        },
+        [Out("-o", output, folder=True)],
+        force=None,  # the folder's own rule: a finished one is replaced only with --force
+    )
     from nrtool.experiments.scenarios import get_scenario, load_scenarios_toml
 
     custom = load_scenarios_toml(scenarios_file) if scenarios_file else ()
@@ -152,6 +180,7 @@ def replay_trial(
             sc, output, feedback=feedback, seed=seed, overrides=tuple(overrides or ()),
             params=params, method=method, plot=not no_plot, record=not no_record, video=video,
             baseline=baseline, run_baseline=with_baseline, force=force,
+            compression=compression.value,
         )  # fmt: skip
         label = f"scenario {sc.id} ({sc.description}), feedback {feedback}, seed {seed}"
     if as_json:

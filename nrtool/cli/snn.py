@@ -12,10 +12,21 @@ from typing import Annotated, Any
 
 import typer
 
-from nrtool.cli._options import SeedOpt, SetOpt, console
+from nrtool.cli._options import (
+    SEED_MAX,
+    Compression,
+    ForceOpt,
+    SeedOpt,
+    SetOpt,
+    console,
+    int_range,
+)
 from nrtool.errors import ReaderError
 
-__all__ = ["register", "run_snn"]
+__all__ = ["PLOTS", "register", "run_snn"]
+
+#: the figures ``--plot`` writes
+PLOTS = ("raster.png", "potential_field.png", "compute_time.png", "phi.png")
 
 
 def run_snn(
@@ -28,6 +39,7 @@ def run_snn(
     overrides: list[str] | None = None,
     plot_dir: Path | None = None,
     progress: bool = True,
+    compression: str = "gzip",
 ) -> dict[str, Any]:
     """Run the whole ``nrtool snn`` command; return a summary dict.
 
@@ -61,7 +73,7 @@ def run_snn(
         "layer_names": list(res.layer_names),
         "config_json": cfg.model_dump(mode="json"),
     }
-    write_snn_h5(output, steps, attrs)
+    write_snn_h5(output, steps, attrs, compression=compression)
     if plot_dir is not None:
         _plots(plot_dir, res, cfg.decode.t_act * cfg.snn.t_sim_ms)
     return {
@@ -74,6 +86,20 @@ def run_snn(
     }
 
 
+def _save(fig: Any, path: Path) -> None:
+    """Save a figure through a temporary name: a failed figure leaves the old one intact."""
+    import os
+
+    from nrtool.decode import plots
+
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.png")
+    try:
+        plots.save(fig, tmp)
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
 def _plots(out: Path, res: Any, t_act_ms: float) -> None:
     from nrtool.decode import plots
 
@@ -81,23 +107,23 @@ def _plots(out: Path, res: Any, t_act_ms: float) -> None:
     steps = res.steps
     # The presentation with the most obstacle points (first on ties) is the most telling one.
     k, rec, f = res.best, res.best_record, res.best_field
-    plots.save(
+    _save(
         plots.raster_figure(rec.output, rec.dt_ms, t_act_ms, f"output spikes, step {k}"),
         out / "raster.png",
     )
-    plots.save(
+    _save(
         plots.potential_field_figure(
             steps["activation"][k], steps["obstacle_mask"][k], f.grad_r, f.grad_c, f.phi_img,
             f"potential field, step {k}: φ̃ = ({f.phi_img[0]:.3g}, {f.phi_img[1]:.3g})",
         ),
         out / "potential_field.png",
     )  # fmt: skip
-    plots.save(
+    _save(
         plots.compute_time_figure(steps["n_active_pixels"], steps["compute_ms"]),
         out / "compute_time.png",
     )
     t = (steps["t_us"] - steps["t_us"][0]) / 1e6
-    plots.save(plots.phi_figure(t, steps["phi_img"]), out / "phi.png")
+    _save(plots.phi_figure(t, steps["phi_img"]), out / "phi.png")
 
 
 def register(app: typer.Typer) -> None:
@@ -123,17 +149,44 @@ def register(app: typer.Typer) -> None:
         ] = "fst",
         seed: SeedOpt = 0,
         weights_seed: Annotated[
-            int | None, typer.Option("--weights-seed", help="Weight seed (default 1).")
+            int | None,
+            typer.Option(
+                "--weights-seed",
+                help="Weight seed in [0, 2**63-1] (default 1).",
+                callback=int_range("--weights-seed", 0, SEED_MAX),
+            ),
         ] = None,
         device: Annotated[
             str | None, typer.Option("--device", help="cpu or cuda (cuda uses torch).")
         ] = None,
         set_: SetOpt = None,
         plot: Annotated[
-            Path | None, typer.Option("--plot", help="Write figures into this folder.")
+            Path | None,
+            typer.Option("--plot", help=f"Write figures ({', '.join(PLOTS)}) into this folder."),
         ] = None,
+        compression: Annotated[
+            Compression,
+            typer.Option(
+                "--compression",
+                help="HDF5 compression of the large datasets: gzip (any HDF5 reader), "
+                "blosc-lz4 (needs hdf5plugin to read) or none.",
+                case_sensitive=False,
+            ),
+        ] = Compression.gzip,
+        force: ForceOpt = False,
     ) -> None:
-        """Run the spiking network and the avoidance decoder over an event recording."""
+        """Run the spiking network and the avoidance decoder over an event recording.
+
+        The output never replaces the input; an existing output (or figures in the --plot
+        folder) is replaced only with --force, once the new one is complete.
+        """
+        from nrtool.cli._paths import Out, check_paths
+
+        check_paths(
+            {"EVENTS": events},
+            [Out("-o", output), Out("--plot", plot, folder=True, names=PLOTS)],
+            force=force,
+        )
         ov = [f'decode.decoder="{decoder}"']
         if weights_seed is not None:
             ov.append(f"snn.weight_seed={weights_seed}")
@@ -141,8 +194,9 @@ def register(app: typer.Typer) -> None:
             ov.append(f'snn.device="{device}"')
         ov.extend(set_ or [])
         summary = run_snn(
-            events, output, frames=frames, window=window, seed=seed, overrides=ov, plot_dir=plot
-        )
+            events, output, frames=frames, window=window, seed=seed, overrides=ov, plot_dir=plot,
+            compression=compression.value,
+        )  # fmt: skip
         console().print(
             f"{summary['presentations']} presentations → {summary['output']} "
             f"(backend {summary['backend']}, median {summary['median_compute_ms']:.3g} ms per "

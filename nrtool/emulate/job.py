@@ -11,7 +11,10 @@ file; for a folder, of every file's relative name and content, sorted), ``source
 
 Optional side outputs: a preview video (events over the dimmed input frames, ON red, OFF blue,
 at the input resolution) and PNG event images (gray coded: 255 ON, 0 OFF, 128 none; named
-``event_<frame index>.png``, with a ``timestamps.txt`` of ``t path`` lines in seconds).
+``event_<frame index>.png``, with a ``timestamps.txt`` of ``t path`` lines in seconds). The PNGs
+are written into a hidden temporary folder inside the images folder and moved into place only
+when the whole run succeeded. An output that is the input (or lies in an input folder) is
+refused before any work.
 """
 
 from __future__ import annotations
@@ -245,6 +248,69 @@ class _Preview:
         self.tmp.unlink(missing_ok=True)
 
 
+def _same_file(a: Path, b: Path) -> bool:
+    if a.resolve() == b.resolve():
+        return True
+    try:
+        return a.samefile(b)
+    except OSError:  # one does not exist: it cannot be a hard link of the other
+        return False
+
+
+def _check_outputs(src: Path, out: Path, preview: Path | None, png_dir: Path | None) -> None:
+    """Refuse outputs that would replace the input, each other, or write into an input folder.
+
+    The CLI runs the fuller check of :mod:`nrtool.cli._paths` first; this one guards library
+    callers (recipes).
+
+    Raises:
+        WriterError: naming both paths.
+    """
+    files = [("output", out)] + ([("preview", preview)] if preview is not None else [])
+    for name, f in files:
+        if _same_file(f, src) or (src.is_dir() and f.resolve().is_relative_to(src.resolve())):
+            msg = f"{f}: the {name} would overwrite or write into the input {src}"
+            raise WriterError(msg)
+    if preview is not None and _same_file(out, preview):
+        msg = f"{preview}: the preview is also the events output {out}"
+        raise WriterError(msg)
+    if png_dir is not None:
+        d = png_dir.resolve()
+        if _same_file(png_dir, src) or src.resolve().is_relative_to(d):
+            msg = f"{png_dir}: the images folder would write into the input {src}"
+            raise WriterError(msg)
+
+
+class _Pngs:
+    """PNG event images: written into a hidden folder, moved into ``folder`` on success."""
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = folder
+        folder.mkdir(parents=True, exist_ok=True)
+        self.tmp = folder / f".nrtool-images.{os.getpid()}.partial"
+        self.tmp.mkdir(exist_ok=True)
+        self.index: list[str] = []
+
+    def write(self, name: str, t_us: int, image: NDArray[np.int8]) -> None:
+        if not cv2.imwrite(str(self.tmp / name), _png(image)):
+            msg = f"{self.folder / name}: cannot write PNG"
+            raise WriterError(msg)
+        self.index.append(f"{t_us / 1e6:.6f} {name}\n")
+
+    def close(self) -> None:
+        (self.tmp / "timestamps.txt").write_text("".join(self.index))
+        # Renames within one folder: the images and their index replace the old ones at once.
+        names = [line.split(" ", 1)[1].strip() for line in self.index]
+        for name in [*names, "timestamps.txt"]:
+            (self.tmp / name).replace(self.folder / name)
+        self.tmp.rmdir()
+
+    def abort(self) -> None:
+        import shutil
+
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
+
 def _png(image: NDArray[np.int8]) -> NDArray[np.uint8]:
     out = np.full(image.shape, 128, np.uint8)
     out[image > 0] = 255
@@ -270,6 +336,8 @@ def emulate_file(
     images_dir: str | Path | None = None,
     on_start: Callable[[int | None], None] | None = None,
     on_progress: Callable[[int], None] | None = None,
+    compression: str | None = "blosc-lz4",
+    overwrite: bool = True,
 ) -> EmulationSummary:
     """Emulate the frames of ``input_path`` and write the events to ``output`` (HDF5).
 
@@ -290,6 +358,9 @@ def emulate_file(
         images_dir: optional folder for PNG event images.
         on_start: called once with the number of frames to expect (None if unknown).
         on_progress: called with the number of frames of each finished chunk.
+        compression: HDF5 column compression (``"blosc-lz4"``, ``"gzip"``, ``"none"``…).
+        overwrite: replace an existing ``output`` (once the new file is complete); False makes
+            an existing file an error.
 
     Raises:
         NrtoolError: bad input, option or output (one-line messages).
@@ -303,6 +374,12 @@ def emulate_file(
         msg = f"--stop ({stop_s} s) must be after --start ({start_s} s)"
         raise ConfigError(msg)
     check_options(erosion, size, resize_mode)
+    _check_outputs(
+        src,
+        out_path,
+        None if preview is None else Path(preview),
+        None if images_dir is None else Path(images_dir),
+    )
     key = method.strip().lower()
     emu = make_emulator(key, params, stage_rng(seed, "emulate", key), overrides)
     rec = open_frames(src, fps)
@@ -324,7 +401,7 @@ def emulate_file(
         writer: Hdf5EventWriter | None = None
         pv: _Preview | None = None
         png_dir = Path(images_dir) if images_dir is not None else None
-        png_index: list[str] = []
+        pngs: _Pngs | None = None
         n_frames = n_images = n_on = n_off = 0
         t_first: int | None = None
         t_last: int | None = None
@@ -353,21 +430,23 @@ def emulate_file(
                         stop_s,
                         fps,
                     )
-                    writer = Hdf5EventWriter(out_path, out_size, attrs)
+                    writer = Hdf5EventWriter(
+                        out_path, out_size, attrs, compression=compression, overwrite=overwrite
+                    )
                     writer.open()
                     if preview is not None:
                         step = np.diff(chunk.t)
                         rate = 1e6 / float(np.median(step)) if len(step) and step.max() > 0 else 30
                         pv = _Preview(Path(preview), rate, (in_size.width, in_size.height))
                     if png_dir is not None:
-                        png_dir.mkdir(parents=True, exist_ok=True)
+                        pngs = _Pngs(png_dir)
                 if len(chunk):
                     t_last = int(chunk.t[-1])
                 if writer is not None:
                     writer.write_events(res.events)
                 n_on += res.events.n_on
                 n_off += res.events.n_off
-                _side_outputs(res.images, chunk, n_frames, pv, png_dir, png_index)
+                _side_outputs(res.images, chunk, n_frames, pv, pngs)
                 n_frames += res.n_frames
                 n_images += len(res.images)
                 if on_progress is not None:
@@ -381,13 +460,16 @@ def emulate_file(
             if pv is not None:
                 pv.close()
                 pv = None
-            if png_dir is not None:
-                (png_dir / "timestamps.txt").write_text("".join(png_index))
+            if pngs is not None:
+                pngs.close()
+                pngs = None
         finally:
             if writer is not None:
                 writer.abort()
             if pv is not None:
                 pv.abort()
+            if pngs is not None:
+                pngs.abort()
     finally:
         rec.close()
     duration = 0.0 if t_first is None or t_last is None else (t_last - t_first) / 1e6
@@ -444,10 +526,9 @@ def _side_outputs(
     chunk: FrameStream,
     frames_before: int,
     pv: _Preview | None,
-    png_dir: Path | None,
-    png_index: list[str],
+    pngs: _Pngs | None,
 ) -> None:
-    if pv is None and png_dir is None:
+    if pv is None and pngs is None:
         return
     # Each image carries its current frame's time; find that frame in this chunk.
     pos = np.searchsorted(chunk.t, images.t, side="left")
@@ -455,9 +536,5 @@ def _side_outputs(
         i = int(min(pos[k], len(chunk) - 1))
         if pv is not None:
             pv.write(np.asarray(chunk.frames[i]), images.images[k])
-        if png_dir is not None:
-            name = f"event_{frames_before + i:06d}.png"
-            if not cv2.imwrite(str(png_dir / name), _png(images.images[k])):
-                msg = f"{png_dir / name}: cannot write PNG"
-                raise WriterError(msg)
-            png_index.append(f"{images.t[k] / 1e6:.6f} {name}\n")
+        if pngs is not None:
+            pngs.write(f"event_{frames_before + i:06d}.png", int(images.t[k]), images.images[k])

@@ -11,7 +11,13 @@ Both record the nrtool version, the git revision of the source tree (when it is 
 ``dirty`` when it has uncommitted changes), Python, the platform, the versions of the packages
 that can change results (read from the installed distributions' metadata, without importing
 them), the renderer, and UTC start/end times. Files are written under a temporary name and
-renamed.
+renamed; a write that fails (a full disk) is a :class:`~nrtool.errors.WriterError` naming the
+file, with the temporary file removed.
+
+Temporary ("partial") files of every nrtool writer are hidden and carry the writer's pid
+(``.NAME.PID.tmp``, ``.NAME.PID.NS.tmp``, ``.STEM.PID.partial.EXT``, ``.NAME.PID.partial``,
+``.NAME.tmp-PID``); :func:`remove_stale_partials` removes those of processes that are gone, so
+a run killed half-way leaves nothing behind once it is resumed.
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ from __future__ import annotations
 import json
 import os
 import platform as _platform
+import re
 import subprocess
 import sys
 import time
@@ -27,10 +34,10 @@ from functools import cache
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from nrtool import __version__
-from nrtool.errors import ReaderError
+from nrtool.errors import ReaderError, WriterError
 
 __all__ = [
     "MANIFEST",
@@ -41,7 +48,10 @@ __all__ = [
     "git_revision",
     "now_utc",
     "package_versions",
+    "partial_owner",
+    "pid_alive",
     "read_manifest",
+    "remove_stale_partials",
     "write_json_atomic",
     "write_manifest",
 ]
@@ -202,15 +212,96 @@ class RunManifest(BaseModel):
 
 
 def write_json_atomic(path: Path, obj: Any) -> Path:
-    """Write JSON (sorted keys, indented) under a temporary name and rename it."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """Write JSON (sorted keys, indented) under a temporary name and rename it.
+
+    Raises:
+        WriterError: the file cannot be written (no space, no permission …); names ``path``.
+    """
+    text = json.dumps(obj, indent=2, sort_keys=True, default=_default) + "\n"
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{time.monotonic_ns()}.tmp")
     try:
-        tmp.write_text(json.dumps(obj, indent=2, sort_keys=True, default=_default) + "\n")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_text(text)
         tmp.replace(path)
+    except OSError as err:
+        msg = f"{path}: cannot write: {err.strerror or err}"
+        raise WriterError(msg) from err
     finally:
         tmp.unlink(missing_ok=True)
     return path
+
+
+# --------------------------------------------------------------------------- stale partials
+
+#: ``.NAME.PID.tmp``, ``.NAME.PID.NS.tmp``, ``.STEM.PID.tmp.png``, ``.NAME.PID.partial[.EXT]``
+_PID_PARTIAL = re.compile(r"^\..+?\.(?P<pid>\d+)(?:\.\d+)?\.(?:tmp|partial)(?:\.[^.]+)?$")
+#: ``.NAME.tmp-PID`` (nrtool.snn.output)
+_PID_TMP_DASH = re.compile(r"^\..+\.tmp-(?P<pid>\d+)$")
+#: hidden temporaries without a pid (``.NAME.tmp``, ``.NAME.partial``)
+_NO_PID = re.compile(r"^\..+\.(?:tmp|partial)$")
+
+
+def partial_owner(name: str) -> int | None:
+    """The pid in the name of an nrtool partial file, ``0`` for a pid-less one, None otherwise.
+
+    Args:
+        name: a file name (no folder).
+    """
+    m = _PID_PARTIAL.match(name) or _PID_TMP_DASH.match(name)
+    if m:
+        return int(m.group("pid"))
+    return 0 if _NO_PID.match(name) else None
+
+
+def pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` exists and is not a zombie (this process counts as not alive).
+
+    This process is excluded because callers clean a directory before this process writes into
+    it: a partial carrying our own pid is left by an earlier process that had the same pid.
+    """
+    if pid <= 0 or pid == os.getpid():
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # another user's process: alive, not ours to judge
+    except OSError:
+        return False
+    try:  # a zombie is dead but still answers kill(0) until reaped
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return True
+    return stat[stat.rfind(")") + 2 : stat.rfind(")") + 3] != "Z"
+
+
+def remove_stale_partials(directory: Path) -> list[Path]:
+    """Remove the partial files of dead processes directly inside ``directory``.
+
+    A partial whose pid is a live process (another writer still at work) is kept; a pid-less
+    temporary is removed (callers own the directory: ``nrtool run`` holds its lock). Files that
+    are not nrtool partials are never touched.
+
+    Returns:
+        The removed files.
+    """
+    removed: list[Path] = []
+    try:
+        entries = list(directory.iterdir())
+    except OSError:
+        return removed
+    for p in entries:
+        pid = partial_owner(p.name)
+        if pid is None or pid_alive(pid):
+            continue
+        try:
+            if p.is_file() or p.is_symlink():
+                p.unlink()
+                removed.append(p)
+        except OSError:
+            continue  # vanished meanwhile, or not ours to remove
+    return removed
 
 
 def _default(o: object) -> Any:
@@ -240,10 +331,17 @@ def read_manifest(path: Path) -> RunManifest:
     except FileNotFoundError:
         msg = f"{p}: no run manifest here"
         raise ReaderError(msg) from None
-    except (OSError, json.JSONDecodeError) as err:
+    except (OSError, ValueError, RecursionError) as err:  # ValueError: JSON and UTF-8 errors
         msg = f"{p}: cannot read the run manifest: {err}"
         raise ReaderError(msg) from err
     if not isinstance(data, dict) or data.get("format") != MANIFEST_FORMAT:
         msg = f"{p}: not an nrtool run manifest (format {MANIFEST_FORMAT!r} expected)"
         raise ReaderError(msg)
-    return RunManifest.model_validate(data)
+    try:
+        return RunManifest.model_validate(data)
+    except ValidationError as err:
+        fields = "; ".join(
+            f"{'.'.join(str(x) for x in e['loc']) or '(root)'}: {e['msg']}" for e in err.errors()
+        )
+        msg = f"{p}: invalid run manifest: {fields}"
+        raise ReaderError(msg) from None

@@ -40,6 +40,8 @@ _DUR_RE = re.compile(r"^\s*([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*(us|µs|ms|s)
 _UNIT_US = {"us": 1.0, "µs": 1.0, "ms": 1e3, "s": 1e6}
 #: frame mode on a stream without shared timestamps would make one image per event time
 MAX_FRAME_IMAGES = 100_000
+#: the event images are held in memory (int8, n × H × W): more than this is refused up front
+MAX_IMAGE_BYTES = 2 * 1024**3
 DEFAULT_WINDOW = "33ms"
 
 
@@ -145,6 +147,36 @@ def bin_events(
     return np.asarray(stack.images), ts, counts.astype(np.int64)
 
 
+def _check_image_budget(
+    path: Path,
+    events: EventArray,
+    window_us: int | None,
+    frame_times: NDArray[np.int64] | None,
+    window: str | None,
+) -> None:
+    """Refuse a binning whose images (int8, n × H × W) would not fit the memory budget.
+
+    A 1 µs window over seconds of events would otherwise ask for terabytes.
+
+    Raises:
+        ConfigError: more than :data:`MAX_FRAME_IMAGES` images or :data:`MAX_IMAGE_BYTES`.
+    """
+    if window_us is not None:
+        n = max(1, -(-(int(events.t[-1]) - int(events.t[0]) + 1) // window_us))
+        what = f"--window {window or DEFAULT_WINDOW}"
+    else:
+        n = len(frame_times) if frame_times is not None else len(np.unique(events.t))
+        what = "--frames"
+    h, w = events.sensor.shape
+    if n > MAX_FRAME_IMAGES or n * h * w > MAX_IMAGE_BYTES:
+        msg = (
+            f"{path}: {what} gives {n} event images of {w}x{h} ({n * h * w / 2**30:.1f} GiB); "
+            f"at most {MAX_FRAME_IMAGES} images and {MAX_IMAGE_BYTES / 2**30:.0f} GiB: use a "
+            "longer window"
+        )
+        raise ConfigError(msg)
+
+
 def load_snn_input(
     path: Path, *, frames: bool | None = None, window: str | None = None
 ) -> SnnInput:
@@ -158,8 +190,8 @@ def load_snn_input(
 
     Raises:
         ReaderError: no event stream, or no events.
-        ConfigError: ``frames`` and ``window`` both given, a bad window, or frame mode on a
-            stream that would give more than :data:`MAX_FRAME_IMAGES` images.
+        ConfigError: ``frames`` and ``window`` both given, a bad window, or a binning that
+            would give more than :data:`MAX_FRAME_IMAGES` images or :data:`MAX_IMAGE_BYTES`.
     """
     from nrtool.io import open_recording
 
@@ -196,6 +228,7 @@ def load_snn_input(
                 "do not share frame timestamps); use --window instead"
             )
             raise ConfigError(msg)
+    _check_image_budget(path, events, window_us, frame_times, window)
     images, t_us, n_ev = bin_events(events, window_us=window_us, frame_times_us=frame_times)
     return SnnInput(images, t_us, n_ev, window_us, meta)
 

@@ -11,21 +11,74 @@ the engine, the number of workers or the order in which runs finish.
   is imported only here, only when asked for.
 
 Results are yielded as they complete.
+
+Pool workers die with the process that started them, however it ends (SIGKILL included), so a
+killed sweep leaves no orphans (issue 9): on Linux each worker asks the kernel for SIGKILL when
+its parent dies (``prctl(PR_SET_PDEATHSIG)``), elsewhere a daemon thread polls
+``os.getppid()`` and exits the worker when it changes. The ``multiprocessing`` resource tracker
+needs nothing of its own: it exits when the last holder of its pipe (the parent and the
+workers) is gone.
 """
 
 from __future__ import annotations
 
+import os
+import sys
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any, Literal, TypeVar
 
 from nrtool.errors import ConfigError, MissingDependencyError
 
-__all__ = ["ENGINES", "check_engine", "execute", "ray_available"]
+__all__ = ["ENGINES", "check_engine", "execute", "ray_available", "worker_init"]
 
 T = TypeVar("T")
 R = TypeVar("R")
 Engine = Literal["local", "ray"]
 ENGINES: tuple[str, ...] = ("local", "ray")
+#: prctl option: signal delivered to this process when its parent dies (linux/prctl.h)
+_PR_SET_PDEATHSIG = 1
+#: seconds between two parent checks of the fallback watchdog
+WATCHDOG_PERIOD_S = 0.5
+
+
+def _set_parent_death_signal() -> bool:
+    """Ask the Linux kernel to SIGKILL this process when its parent dies; False elsewhere."""
+    if not sys.platform.startswith("linux"):
+        return False
+    import ctypes
+    import ctypes.util
+    import signal
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        return int(libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def _watch_parent(parent: int, period_s: float) -> None:
+    import time
+
+    while os.getppid() == parent:
+        time.sleep(period_s)
+    os._exit(1)  # the parent is gone: exit now, without cleanup that could block
+
+
+def worker_init(parent: int) -> None:
+    """Initializer of every pool worker: die with ``parent`` (module docstring).
+
+    Args:
+        parent: pid of the process that owns the pool.
+    """
+    if not _set_parent_death_signal():
+        threading.Thread(
+            target=_watch_parent, args=(parent, WATCHDOG_PERIOD_S), name="nrtool-parent-watch",
+            daemon=True,
+        ).start()  # fmt: skip
+    # the parent may have died before prctl took effect: the signal would never come
+    if os.getppid() != parent:
+        os._exit(1)
 
 
 def ray_available() -> bool:
@@ -86,7 +139,10 @@ def execute(
     from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=ctx) as pool:
+    with ProcessPoolExecutor(
+        max_workers=min(jobs, len(tasks)), mp_context=ctx, initializer=worker_init,
+        initargs=(os.getpid(),),
+    ) as pool:  # fmt: skip
         pending: set[Future[R]] = {pool.submit(fn, t) for t in tasks}
         try:
             while pending:

@@ -111,6 +111,7 @@ class TrialsOptions(StageConfig):
         feedback: ``none`` (the baseline), ``snn``, ``raw-events`` or ``random-events``.
         scenarios_file: TOML with ``[[scenario]]`` tables (relative to the recipe).
         record: write ``recording.h5`` (frames and events) for perception feedbacks.
+        compression: HDF5 column filter of ``recording.h5`` (blosc-lz4, gzip or none).
         plot: write ``trajectory.png``.
     """
 
@@ -118,6 +119,7 @@ class TrialsOptions(StageConfig):
     feedback: str = "snn"
     scenarios_file: str | None = None
     record: bool = False
+    compression: Literal["blosc-lz4", "gzip", "none"] = "blosc-lz4"
     plot: bool = False
 
     @field_validator("scenario", mode="before")
@@ -311,12 +313,21 @@ def _override(key: str, value: Any) -> str:
 def parse_sweep_values(key: str, value: Any, where: str = "") -> list[Any]:
     """The values of one sweep axis: a list, an inclusive range ``"a..b"`` or a scalar.
 
+    Sizes are checked before anything is built: a range or a list longer than the run limit
+    (:data:`_MAX_RUNS`) is refused from its bounds alone, in microseconds.
+
     Raises:
-        RecipeError: an empty list or a descending range.
+        RecipeError: an empty list, a descending range, or an axis over the run limit.
     """
     if isinstance(value, list):
         if not value:
             msg = f"{where}[sweep] {key!r}: empty list (give at least one value)"
+            raise RecipeError(msg)
+        if len(value) > _MAX_RUNS:
+            msg = (
+                f"{where}[sweep] {key!r}: {len(value)} values, more than the limit of "
+                f"{_MAX_RUNS} runs per recipe; split the recipe"
+            )
             raise RecipeError(msg)
         return list(value)
     if isinstance(value, str):
@@ -325,6 +336,13 @@ def parse_sweep_values(key: str, value: Any, where: str = "") -> list[Any]:
             a, b = int(m.group(1)), int(m.group(2))
             if b < a:
                 msg = f"{where}[sweep] {key!r}: range {value!r} is descending (write 'low..high')"
+                raise RecipeError(msg)
+            n = b - a + 1
+            if n > _MAX_RUNS:
+                msg = (
+                    f"{where}[sweep] {key!r}: range {value!r} has {n} values, more than the "
+                    f"limit of {_MAX_RUNS} runs per recipe; narrow it or split the recipe"
+                )
                 raise RecipeError(msg)
             return list(range(a, b + 1))
     return [value]
@@ -502,8 +520,18 @@ def _context(recipe: Recipe) -> _Context:
     fields = set(_OPTION_MODELS[recipe.kind].model_fields)
     axes: list[tuple[str, list[Any]]] = []
     option_axes: set[str] = set()
+    n = 1
     for key, value in flatten(recipe.sweep).items():
         values = parse_sweep_values(key, value, f"{where}: ")
+        # the product is checked axis by axis, before any seed check or expansion: each axis
+        # is bounded by the limit, so n stays below _MAX_RUNS² and is never materialised
+        n *= len(values)
+        if n > _MAX_RUNS:
+            msg = (
+                f"{where}: [sweep] expands to at least {n} runs (by key {key!r}), more than the "
+                f"limit of {_MAX_RUNS}; split the recipe"
+            )
+            raise RecipeError(msg)
         if key in fields:
             option_axes.add(key)
         elif key == SEED_AXIS:
@@ -512,12 +540,6 @@ def _context(recipe: Recipe) -> _Context:
                 msg = f"{where}: [sweep] {key!r}: seeds must be integers, got {bad[0]!r}"
                 raise RecipeError(msg)
         axes.append((key, values))
-    n = 1
-    for _, vals in axes:
-        n *= len(vals)
-    if n > _MAX_RUNS:
-        msg = f"{where}: [sweep] expands to {n} runs (more than {_MAX_RUNS}); split the recipe"
-        raise RecipeError(msg)
     return _Context(recipe, where, params_path, digest, base, set_items, axes, option_axes)
 
 

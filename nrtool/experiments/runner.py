@@ -17,6 +17,18 @@ interrupted sweep resumes where it stopped, and a run that was interrupted half-
 are replaced). The runner never deletes anything outside the run directories it owns; a
 directory that holds another recipe's runs is refused.
 
+Safety (issue 9):
+
+* one ``nrtool run`` at a time per recipe directory: :func:`run_recipe` holds an exclusive
+  ``flock`` on ``<dir>/.nrtool-run.lock`` (pid, host and start time written inside) for the
+  whole run; a second process refuses at once with a :class:`~nrtool.errors.WriterError`
+  naming the holder. The kernel drops the lock when its holder dies, however it dies, so a
+  killed run never blocks the next one;
+* partial files of dead writers (``.*.tmp``, ``.*.partial``, ``.*.tmp-PID``) in the recipe
+  directory and in every run directory of the plan are removed before the runs start, those of
+  live processes are kept (:func:`nrtool.experiments.manifest.remove_stale_partials`);
+* pool workers die with the runner (:mod:`nrtool.experiments.parallel`).
+
 Per kind:
 
 * ``trials`` — :func:`nrtool.experiments.trial.replay_trial` into the run directory (it writes
@@ -34,21 +46,25 @@ from __future__ import annotations
 
 import json
 import os
+import platform
 import time
 import traceback
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 
-from nrtool.errors import NrtoolError, ReaderError, RecipeError
+from nrtool.errors import NrtoolError, ReaderError, RecipeError, WriterError
 from nrtool.experiments.manifest import (
     MANIFEST,
     RENDERER,
     RunManifest,
+    now_utc,
     read_manifest,
+    remove_stale_partials,
     write_json_atomic,
     write_manifest,
 )
@@ -71,12 +87,15 @@ __all__ = [
     "default_out_dir",
     "execute_run",
     "is_finished",
+    "lock_run_dir",
     "plan_recipe",
     "run_recipe",
 ]
 
 METRICS = "metrics.json"
 LOG = "log.txt"
+#: lock file of a recipe directory (hidden: reports and the layout ignore it)
+LOCK = ".nrtool-run.lock"
 #: metrics shown in the closing summary, per kind
 SUMMARY_KEYS: dict[str, tuple[str, ...]] = {
     "trials": ("S", "N_collisions", "T", "l_Y", "d_G"),
@@ -204,11 +223,62 @@ def _check_out_dir(plan: RecipePlan) -> None:
                 "choose another directory (nothing was changed)"
             )
             raise RecipeError(msg)
-    elif out.exists() and any(out.iterdir()):
+    elif out.exists() and any(p.name != LOCK for p in out.iterdir()):
         msg = (
             f"-o {out}: is not empty and holds no recipe manifest; choose an empty or new directory"
         )
         raise RecipeError(msg)
+
+
+@contextmanager
+def lock_run_dir(directory: Path) -> Iterator[Path]:
+    """Hold the exclusive lock of a recipe directory (module docstring) while the block runs.
+
+    The lock is an ``fcntl.flock`` on :data:`LOCK`, taken without waiting; the file keeps the
+    holder's pid, host and start time for the message of the next process. It is left in place
+    afterwards (removing it would race with a process that has just opened it). On platforms
+    without ``fcntl`` no lock is taken.
+
+    Raises:
+        WriterError: another process holds the lock (names it), or the lock file cannot be
+            created.
+    """
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - Windows: no advisory locks here
+        yield directory / LOCK
+        return
+    path = directory / LOCK
+    try:
+        # not inherited by spawned workers (os.open is non-inheritable): the lock dies with us
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as err:
+        msg = f"{path}: cannot create the run lock: {err.strerror or err}"
+        raise WriterError(msg) from err
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = _lock_holder(fd)
+            msg = (
+                f"{directory}: another nrtool run is using this directory ({holder}); wait "
+                "for it to finish, or stop it, or choose another directory"
+            )
+            raise WriterError(msg) from None
+        info = {"pid": os.getpid(), "host": platform.node(), "started_at": now_utc()}
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, (json.dumps(info) + "\n").encode(), 0)
+        yield path
+    finally:
+        os.close(fd)  # releases the lock
+
+
+def _lock_holder(fd: int) -> str:
+    try:
+        info = json.loads(os.pread(fd, 4096, 0).decode() or "{}")
+        return f"pid {info['pid']} on {info['host']}, started {info['started_at']}"
+    except (OSError, ValueError, KeyError, TypeError):
+        return "holder unknown: its lock file is being written"
 
 
 def run_recipe(
@@ -239,16 +309,44 @@ def run_recipe(
 
     Raises:
         RecipeError: a bad recipe or an output directory of another recipe.
+        WriterError: another process runs in the directory, or an output cannot be written.
         MissingDependencyError: ``engine="ray"`` without the ``distributed`` extra.
     """
-    from nrtool.experiments.parallel import check_engine, execute
+    from nrtool.experiments.parallel import check_engine
 
     t0 = time.perf_counter()
     check_engine(engine, jobs)
     plan = plan_recipe(recipe, out_dir, root=root)
     _check_out_dir(plan)
     out = plan.out_dir
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        msg = f"{out}: cannot create the recipe directory: {err.strerror or err}"
+        raise WriterError(msg) from err
+    with lock_run_dir(out):
+        _check_out_dir(plan)  # again under the lock: a run that finished meanwhile
+        remove_stale_partials(out)
+        for spec in plan.runs:
+            remove_stale_partials(plan.run_dir(spec))
+        return _run_locked(plan, t0, jobs=jobs, engine=engine, force=force, on_plan=on_plan,
+                           on_run=on_run)  # fmt: skip
+
+
+def _run_locked(
+    plan: RecipePlan,
+    t0: float,
+    *,
+    jobs: int,
+    engine: str,
+    force: bool,
+    on_plan: Callable[[RecipePlan, int], None] | None,
+    on_run: Callable[[RunOutcome], None] | None,
+) -> RecipeResult:
+    from nrtool.experiments.parallel import execute
+
+    recipe = plan.recipe
+    out = plan.out_dir
     canon = canonical_recipe(recipe)
     write_json_atomic(out / "recipe.json", canon)
     manifest = RunManifest(
@@ -301,15 +399,23 @@ def run_recipe(
 
 def _summary(kind: str, doc: Mapping[str, Any]) -> dict[str, Any]:
     m = doc.get("metrics", {})
+    if not isinstance(m, Mapping):
+        return {}
     return {k: m[k] for k in SUMMARY_KEYS.get(kind, ()) if k in m}
 
 
 def _skipped(spec: RunSpec, run_dir: Path) -> RunOutcome:
+    # only for the closing summary: a damaged metrics.json gives an empty one
     try:
         doc = json.loads((run_dir / METRICS).read_text())
-    except (OSError, json.JSONDecodeError):
+    except (OSError, ValueError, RecursionError):
         doc = {}
-    wall = float(doc.get("wall_s", 0.0) or 0.0)
+    if not isinstance(doc, dict):
+        doc = {}
+    try:
+        wall = float(doc.get("wall_s", 0.0) or 0.0)
+    except (TypeError, ValueError):
+        wall = 0.0
     return RunOutcome(
         spec.run_id, spec.label, spec.index, "skipped", wall, _summary(spec.kind, doc), None,
         str(run_dir),
@@ -351,8 +457,7 @@ def execute_run(task: RunTask) -> RunOutcome:
     run_dir = Path(task.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / METRICS).unlink(missing_ok=True)  # a forced rerun: the marker goes first
-    for stale in run_dir.glob(".*.tmp"):
-        stale.unlink(missing_ok=True)
+    remove_stale_partials(run_dir)  # of dead writers only (a killed earlier attempt)
     manifest = RunManifest(
         scope="run",
         recipe_name=task.recipe_name,
@@ -403,9 +508,27 @@ def execute_run(task: RunTask) -> RunOutcome:
 
 
 def _write_log(run_dir: Path, lines: Sequence[str]) -> None:
-    tmp = run_dir / f".{LOG}.{os.getpid()}.tmp"
-    tmp.write_text("\n".join(lines).rstrip("\n") + "\n")
-    tmp.replace(run_dir / LOG)
+    _write_atomic(
+        run_dir / LOG, lambda fh: fh.write(("\n".join(lines).rstrip("\n") + "\n").encode())
+    )
+
+
+def _write_atomic(path: Path, write: Callable[[Any], object]) -> None:
+    """Write ``path`` through ``write(binary file)`` under ``.NAME.PID.tmp``, then rename.
+
+    Raises:
+        WriterError: the file cannot be written (a full disk …); names ``path``.
+    """
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with tmp.open("wb") as fh:
+            write(fh)
+        tmp.replace(path)
+    except OSError as err:
+        msg = f"{path}: cannot write: {err.strerror or err}"
+        raise WriterError(msg) from err
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def _stage_totals(compute: Mapping[str, Any]) -> dict[str, float]:
@@ -426,7 +549,7 @@ def _run_trials(spec: RunSpec, run_dir: Path) -> tuple[dict[str, Any], dict[str,
     doc = replay_trial(
         sc, run_dir, feedback=str(o["feedback"]), seed=spec.seed, overrides=spec.overrides,
         params=spec.params, plot=bool(o.get("plot", False)), record=bool(o.get("record", False)),
-        force=True,
+        compression=str(o.get("compression", "blosc-lz4")), force=True,
     )  # fmt: skip
     stages = _stage_totals(doc.get("compute_times", {}))
     stages["trial"] = float(doc.get("wall_s", 0.0))
@@ -464,10 +587,7 @@ def _run_snn(spec: RunSpec, run_dir: Path) -> tuple[dict[str, Any], dict[str, fl
     t_snn = float(cols["snn_ms"].sum()) / 1e3
     t_dec = float(cols["decode_ms"].sum()) / 1e3
     t2 = time.perf_counter()
-    tmp = run_dir / f".steps.{os.getpid()}.tmp"
-    with tmp.open("wb") as fh:
-        np.savez(fh, **cols)
-    tmp.replace(run_dir / "steps.npz")
+    _write_atomic(run_dir / "steps.npz", lambda fh: np.savez(fh, **cols))
     phi_norm = np.linalg.norm(cols["phi_ee"], axis=1)
     metrics = {
         "presentations": n,

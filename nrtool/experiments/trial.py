@@ -39,6 +39,7 @@ from numpy.typing import NDArray
 from nrtool.core.registry import Registry
 from nrtool.core.trajectory import Trajectory
 from nrtool.errors import ReaderError, WriterError
+from nrtool.experiments.manifest import remove_stale_partials
 from nrtool.experiments.scenarios import Scenario
 from nrtool.plan.protocols import Feedback, ZeroFeedback
 
@@ -123,7 +124,7 @@ def write_trajectory_h5(
         tmp.replace(path)
     except OSError as err:
         tmp.unlink(missing_ok=True)
-        msg = f"{path}: cannot write trajectory: {err}"
+        msg = f"{path}: cannot write trajectory: {err.strerror or err}"
         raise WriterError(msg) from err
     return path
 
@@ -229,18 +230,36 @@ def plot_trajectory(
     ax.set_zlabel("z [m]")
     ax.legend(loc="upper left", fontsize=7)
     ax.set_title(str(traj.meta.get("trial", "")))
-    tmp = _tmp(path).with_suffix(".png")
-    fig.savefig(tmp, dpi=100, format="png")
-    plt.close(fig)
-    tmp.replace(path)
+    # ".NAME.PID.tmp.png": a pid-carrying partial name (manifest.remove_stale_partials)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.png")
+    try:
+        fig.savefig(tmp, dpi=100, format="png")
+        tmp.replace(path)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        msg = f"{path}: cannot write the plot: {err.strerror or err}"
+        raise WriterError(msg) from err
+    finally:
+        plt.close(fig)
     return path
 
 
 def write_json(path: Path, obj: Mapping[str, Any]) -> None:
-    """Write JSON under a temporary name and rename."""
+    """Write JSON under a temporary name and rename.
+
+    Raises:
+        WriterError: the file cannot be written (a full disk …); names ``path``.
+    """
+    text = json.dumps(obj, indent=2, sort_keys=True, default=_json_default) + "\n"
     tmp = _tmp(path)
-    tmp.write_text(json.dumps(obj, indent=2, sort_keys=True, default=_json_default) + "\n")
-    tmp.replace(path)
+    try:
+        tmp.write_text(text)
+        tmp.replace(path)
+    except OSError as err:
+        msg = f"{path}: cannot write: {err.strerror or err}"
+        raise WriterError(msg) from err
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def _json_default(o: object) -> Any:
@@ -255,7 +274,9 @@ def check_output_dir(out_dir: Path, force: bool) -> None:
     """Refuse to overwrite a finished trial directory unless ``force``.
 
     A directory holding ``metrics.json`` is finished (that file is written last); without it,
-    the directory is an interrupted run and is reused (its partial files are replaced).
+    the directory is an interrupted run and is reused: the partial files of writers that are
+    gone (a killed run) are removed, those of a live process are kept
+    (:func:`nrtool.experiments.manifest.remove_stale_partials`).
 
     Raises:
         WriterError: ``out_dir`` is a file, or a finished trial and ``force`` is False.
@@ -272,8 +293,7 @@ def check_output_dir(out_dir: Path, force: bool) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
     if force:
         (out_dir / MARKER).unlink(missing_ok=True)
-    for stale in out_dir.glob(".*.tmp"):
-        stale.unlink(missing_ok=True)
+    remove_stale_partials(out_dir)
 
 
 def compute_table(timings_s: Mapping[str, float], calls: Mapping[str, int]) -> dict[str, Any]:
@@ -345,6 +365,7 @@ def replay_trial(
     baseline: Path | None = None,
     run_baseline: bool = False,
     force: bool = False,
+    compression: str = "blosc-lz4",
 ) -> dict[str, Any]:
     """Run one trial and write its artefacts (module docstring).
 
@@ -368,6 +389,7 @@ def replay_trial(
         run_baseline: also run the baseline (feedback ``none``, same seed and loop settings)
             into ``baseline/`` and compare with it.
         force: overwrite a finished ``out_dir``.
+        compression: HDF5 column filter of ``recording.h5`` (blosc-lz4, gzip or none).
 
     Returns:
         The content of ``metrics.json``.
@@ -445,7 +467,13 @@ def replay_trial(
     presentations = list(getattr(fb, "presentations", []) or [])
     if result.frames is not None and (record and (perceptive or cfg.record_frames)):
         write_recording(
-            out_dir / "recording.h5", result.frames, presentations, scenario, seed, resolved
+            out_dir / "recording.h5",
+            result.frames,
+            presentations,
+            scenario,
+            seed,
+            resolved,
+            compression=compression,
         )
         doc["recording"] = "recording.h5"
     if video and result.frames is not None:
@@ -483,8 +511,12 @@ def write_recording(
     scenario: Scenario,
     seed: int,
     resolved: Any,
+    *,
+    compression: str = "blosc-lz4",
 ) -> Path:
     """Write the rendered frames and the presented event images as nrtool HDF5.
+
+    ``compression`` names the HDF5 column filter (:data:`nrtool.io.hdf5.COMPRESSIONS`).
 
     Events: every non-zero pixel of each presented event image (at the emulator resolution,
     before erosion) becomes one event stamped with its source frame's time — the layout of
@@ -508,7 +540,7 @@ def write_recording(
         "renderer": "pybullet TinyRenderer",
         "size": f"{w}x{h}",
     }
-    with Hdf5EventWriter(path, SensorGeometry(w, h), attrs) as wr:
+    with Hdf5EventWriter(path, SensorGeometry(w, h), attrs, compression=compression) as wr:
         if len(events):
             wr.write_events(events)
         wr.write_frames(frames)
@@ -553,5 +585,10 @@ def write_video(
         tmp.unlink(missing_ok=True)
         raise
     wr.release()
-    tmp.replace(path)
+    try:
+        tmp.replace(path)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        msg = f"{path}: cannot write the video: {err.strerror or err}"
+        raise WriterError(msg) from err
     return path

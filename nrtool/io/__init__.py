@@ -38,6 +38,8 @@ READERS.register_lazy("ecd", "nrtool.io.ecd:EcdRecording")
 READERS.register_lazy("rosbag1", "nrtool.io.rosbag:open_rosbag")
 READERS.register_lazy("rosbag2", "nrtool.io.rosbag:open_rosbag")
 READERS.register_lazy("mcap", "nrtool.io.mcap:McapRecording")
+READERS.register_lazy("prophesee-raw", "nrtool.io.prophesee:PropheseeRawRecording")
+READERS.register_lazy("prophesee-dat", "nrtool.io.prophesee:PropheseeDatRecording")
 
 
 def open_recording(path: str | Path, format: str | None = None) -> Recording:

@@ -6,7 +6,7 @@ message, a block of records) and pushes them into an :class:`EventChunker`, whic
 - applies the ``[start_us, stop_us)`` window,
 - drops events outside the sensor (with one warning naming the source),
 - stable-sorts a chunk whose pieces arrive slightly out of order, and clamps the rare events that
-  would step back behind an already emitted chunk (one warning with the count),
+  would step back behind an already emitted chunk (one warning with the count for each repair),
 - emits chunks of exactly ``chunk_size`` events (the last may be shorter), so memory is bounded by
   the chunk size and never by the file size.
 
@@ -130,10 +130,20 @@ class EventChunker:
         return keep
 
     def _inside(self, x: NDArray[Any], y: NDArray[Any]) -> NDArray[np.bool_] | None:
-        # max() is a cheap check; the mask is built only when some event falls outside
-        if int(x.max()) < self.sensor.width and int(y.max()) < self.sensor.height:
+        # max()/min() are cheap checks; the mask is built only when some event falls outside.
+        # Signed columns (foreign layouts, float coordinates cast to int64) can be negative,
+        # and a negative value must not wrap into a valid uint16 coordinate.
+        w, h = self.sensor.width, self.sensor.height
+        signed = x.dtype.kind != "u" or y.dtype.kind != "u"
+        if (
+            int(x.max()) < w
+            and int(y.max()) < h
+            and (not signed or (int(x.min()) >= 0 and int(y.min()) >= 0))
+        ):
             return None
-        inside = (x < self.sensor.width) & (y < self.sensor.height)
+        inside = (x < w) & (y < h)
+        if signed:
+            inside &= (x >= 0) & (y >= 0)
         self._n_dropped += int(len(x) - np.count_nonzero(inside))
         return inside
 
@@ -175,7 +185,7 @@ class EventChunker:
             x, y, t, p = x[keep], y[keep], t[keep], p[keep]
             if len(t) == 0:
                 return
-        if p.dtype != np.uint8:
+        if p.dtype != np.uint8 or int(p.max()) > 1:
             p = (p > 0).astype(np.uint8)
         inside = self._inside(x, y)
         if inside is not None:
@@ -251,19 +261,18 @@ class EventChunker:
             x, y, t, p = x.copy(), y.copy(), t.copy(), p.copy()
         self._buf = None
         self._fill = 0
+        if count > 1 and bool(np.any(t[1:] < t[:-1])):
+            # Sources such as merged bag topics can be locally out of order; a stable sort
+            # keeps the order of equal timestamps. Counted: the events that arrive after a
+            # later timestamp (below the running maximum).
+            self._n_sorted += int(np.count_nonzero(t < np.maximum.accumulate(t)))
+            order = np.argsort(t, kind="stable")
+            x, y, t, p = x[order], y[order], t[order], p[order]
         if self._last_t is not None and len(t) and int(t[0]) < self._last_t:
             low = t < self._last_t
             self._n_clamped += int(np.count_nonzero(low))
             np.maximum(t, self._last_t, out=t)
-        try:
-            out = EventArray(x, y, t, p, self.sensor)  # validates order, ranges and dtypes
-        except ValueError:
-            # Sources such as merged bag topics can be locally out of order; a stable sort
-            # keeps the order of equal timestamps.
-            order = np.argsort(t, kind="stable")
-            x, y, t, p = x[order], y[order], t[order], p[order]
-            self._n_sorted += 1
-            out = EventArray(x, y, t, p, self.sensor)
+        out = EventArray(x, y, t, p, self.sensor)  # validates order, ranges and dtypes
         if len(t):
             self._last_t = int(t[-1])
         return out
@@ -275,6 +284,8 @@ class EventChunker:
         where = f"{self.source}: " if self.source else ""
         if self._n_dropped:
             warn_reader(f"{where}dropped {self._n_dropped} events outside the {self.sensor} sensor")
+        if self._n_sorted:
+            warn_reader(f"{where}{self._n_sorted} events out of time order were re-sorted")
         if self._n_clamped:
             warn_reader(
                 f"{where}{self._n_clamped} events stepped back in time across chunks; "

@@ -6,7 +6,9 @@ origin, polarity 1 = ON.
 
 - **AEDAT 1.0/2.0** (§1–2): big-endian ``int32 address, int32 timestamp`` (1.0: ``int16``
   address). DVS128 and DAVIS address layouts; the DAVIS double flip ``x = W-1-x_raw``,
-  ``y = H-1-y_raw`` (and the same for the DVS128, whose origin is also lower-left). APS samples
+  ``y = H-1-y_raw`` (and the same for the DVS128, whose origin is also lower-left). The DVS128
+  (and Tmpdiff128) polarity bit is inverted as jAER extracts it: raw 0 = ON, raw 1 = OFF; the
+  DAVIS bit 11 is not (1 = ON). APS samples
   are assembled into frames (reset minus signal read, 10 → 8 bit); IMU words into 7-word
   samples (a trailing partial sample is dropped). Timestamps are read as uint32 and unwrapped
   (+2³² per wrap); a jAER timestamp reset (large backward jump to near 0) is a segment boundary:
@@ -16,7 +18,11 @@ origin, polarity 1 = ON.
 - **AEDAT 4.0** (§4): a pure-Python container reader (FlatBuffers decoded by hand, LZ4/ZSTD
   bodies, the 16-byte event struct read as a numpy view). With the ``FileDataTable`` a time
   window only decompresses the packets it overlaps; without one (an interrupted recording) the
-  packet headers are scanned.
+  packet headers are scanned. Sizes read from the file are checked against the file's size
+  before anything is allocated, and decompression is capped: a packet may inflate to at most
+  ``A4_MAX_PACKET_BYTES`` (256 MiB), or to its FileDataTable element count times the element
+  size plus 64 kB; a packet past its cap is reported like any damaged packet (a warning, the
+  stream read up to there), and an allocation failure becomes a ``ReaderError`` naming the file.
 
   *Deviation from design.md ("AEDAT 4 through dv-processing"), on purpose:* dv-processing 2.0.4
   refuses a truncated file outright ("FileDataTable set but not present") and its Python API has
@@ -56,6 +62,7 @@ from nrtool.io.base import EventWriter, Recording, StreamInfo, StreamKind
 from nrtool.io.messages import decode_aedat4_events
 
 __all__ = [
+    "A4_MAX_PACKET_BYTES",
     "AEDAT4_EVENT_DTYPE",
     "Aedat2Recording",
     "Aedat3Recording",
@@ -426,7 +433,9 @@ class Aedat2Recording(Recording):
     def _xyp(self, a: NDArray[np.int64]) -> tuple[NDArray[np.int64], ...]:
         w, h = self.sensor.width, self.sensor.height
         if self.layout == "dvs128":
-            xr, yr, p = (a >> 1) & 0x7F, (a >> 8) & 0x7F, a & 1
+            # jAER's DVS128/Tmpdiff128 extractors invert the raw bit (``fliptype``): raw 0 is
+            # ON, raw 1 is OFF (formats.md §2). DAVIS chips (bit 11) are not inverted.
+            xr, yr, p = (a >> 1) & 0x7F, (a >> 8) & 0x7F, 1 - (a & 1)
         else:
             xr, yr, p = (a >> 12) & 0x3FF, (a >> 22) & 0x1FF, (a >> 11) & 1
         # Lower-left origin and jAER's mirrored x → top-left image coordinates (formats.md §2).
@@ -648,7 +657,8 @@ def write_aedat2(
     xr = (w - 1) - events.x.astype(np.int64)
     yr = (h - 1) - events.y.astype(np.int64)
     p = events.p.astype(np.int64)
-    addr = yr << 8 | xr << 1 | p if layout == "dvs128" else yr << 22 | xr << 12 | p << 11
+    # DVS128: the raw polarity bit is inverted (raw 0 = ON, formats.md §2); DAVIS: 1 = ON.
+    addr = yr << 8 | xr << 1 | (1 - p) if layout == "dvs128" else yr << 22 | xr << 12 | p << 11
     words_a = [addr]
     words_t = [events.t]
     for t0, reset, signal in aps_frames or []:
@@ -1053,33 +1063,88 @@ class _FB:
         return bytes(self.buf[start : start + n]).decode("utf-8", "replace")
 
 
-def _decompress(body: bytes, compression: int, max_length: int = -1) -> bytes:
+#: Largest decompressed AEDAT 4 packet (or FileDataTable) nrtool accepts: 256 MiB. DV writes
+#: event packets of a few thousand events and one frame per packet (a 4096x2160 RGBA frame is
+#: 34 MiB), so anything larger is a damaged or hostile file (a 73 kB ZSTD packet of RLE blocks
+#: inflates to gigabytes). Packets whose element count is known from the FileDataTable get a
+#: tighter cap (count x element size + slack).
+A4_MAX_PACKET_BYTES = 256 << 20
+_A4_PACKET_SLACK = 64 << 10  # FlatBuffer overhead allowed on top of count x element size
+_INFLATE_STEP = 16 << 20  # decompress in steps of this size, so the cap bounds memory
+_A4_ELEMENT_SIZE = {"EVTS": 16, "IMUS": 48, "TRIG": 16}
+
+
+class _TooLargeError(_CorruptError):
+    """Internal: a compressed body inflates past its cap (a decompression bomb)."""
+
+
+def _decompress(
+    body: bytes, compression: int, max_length: int = -1, cap: int = A4_MAX_PACKET_BYTES
+) -> bytes:
+    """Decompress an AEDAT 4 packet body.
+
+    Args:
+        body: the compressed bytes.
+        compression: IOHeader compression code (0 none, 1/2 LZ4, 3/4 ZSTD).
+        max_length: return only the first ``max_length`` bytes (-1: all of it).
+        cap: with ``max_length`` -1, the most bytes the body may inflate to.
+
+    Raises:
+        _TooLargeError: the body inflates past ``cap`` bytes (decoding stops there).
+        _CorruptError: the body does not decompress.
+    """
+    limit = max_length if max_length >= 0 else cap + 1
     if compression == 0:
+        if max_length < 0 and len(body) > cap:
+            msg = f"packet of {len(body)} bytes exceeds the {cap}-byte limit"
+            raise _TooLargeError(msg)
         return body if max_length < 0 else body[:max_length]
+    if compression not in (1, 2, 3, 4):
+        msg = f"unknown compression {compression}"
+        raise _CorruptError(msg)
+    name = _A4_COMPRESSION[compression]
+    out = bytearray()
+    truncated = False
     try:
         if compression in (1, 2):
             import lz4.frame  # type: ignore[import-untyped]
 
-            if max_length < 0:
-                out: bytes = lz4.frame.decompress(body)
-                return out
             d = lz4.frame.LZ4FrameDecompressor()
-            part: bytes = d.decompress(body, max_length=max_length)
-            return part
-        if compression in (3, 4):
+            data = body
+            while len(out) < limit:
+                part: bytes = d.decompress(data, max_length=min(_INFLATE_STEP, limit - len(out)))
+                data = b""
+                out += part
+                if d.eof:
+                    break
+                if not part:
+                    truncated = bool(d.needs_input)
+                    break
+        else:
             import zstandard
 
-            if max_length < 0:
-                res: bytes = zstandard.ZstdDecompressor().decompressobj().decompress(body)
-                return res
             with zstandard.ZstdDecompressor().stream_reader(body) as r:
-                head: bytes = r.read(max_length)
-                return head
+                while len(out) < limit:
+                    chunk: bytes = r.read(min(_INFLATE_STEP, limit - len(out)))
+                    if not chunk:
+                        break
+                    out += chunk
+    except MemoryError:
+        msg = f"{name} data needs more memory than is available to decompress"
+        raise _TooLargeError(msg) from None
     except Exception as err:  # lz4/zstd raise their own error types; all mean "corrupt"
-        msg = f"{_A4_COMPRESSION.get(compression, compression)} data does not decompress ({err})"
+        msg = f"{name} data does not decompress ({err})"
         raise _CorruptError(msg) from err
-    msg = f"unknown compression {compression}"
-    raise _CorruptError(msg)
+    if max_length < 0 and len(out) > cap:
+        msg = (
+            f"{name} data of {len(body)} bytes inflates to more than {cap} bytes, more than "
+            "a packet can hold (decompression bomb?)"
+        )
+        raise _TooLargeError(msg)
+    if truncated and max_length < 0:
+        msg = f"{name} frame is truncated ({len(out)} bytes decoded)"
+        raise _CorruptError(msg)
+    return bytes(out)
 
 
 @dataclass
@@ -1135,6 +1200,13 @@ class Aedat4Recording(Recording):
             msg = f"{self.path}: truncated at offset {len(head)}: expected the IOHeader length"
             raise ReaderError(msg)
         n = struct.unpack_from("<I", head, 14)[0]
+        if 18 + n > self._size:
+            # checked before reading: a length of 0xfffffff0 must not allocate 4 GB
+            msg = (
+                f"{self.path}: truncated or corrupt IOHeader: {n} bytes declared at offset 14, "
+                f"the file has {max(0, self._size - 18)} after it"
+            )
+            raise ReaderError(msg)
         hb = fh.read(n)
         if len(hb) < n:
             msg = f"{self.path}: truncated IOHeader: {n} bytes expected at 18, {len(hb)} present"
@@ -1213,8 +1285,11 @@ class Aedat4Recording(Recording):
             return None
         self._fh.seek(pos)
         body = self._fh.read(self._size - pos)
+        # 48 bytes per entry and at least 9 file bytes per packet: a table inflating beyond
+        # ~6x the file cannot be one
+        cap = min(A4_MAX_PACKET_BYTES, 6 * self._size + _A4_PACKET_SLACK)
         try:
-            raw = _decompress(body, self.compression)
+            raw = _decompress(body, self.compression, cap=cap)
             fb = _FB(raw, 4)
             if fb.ident() != b"FTAB":
                 msg = f"identifier {fb.ident()!r} is not b'FTAB'"
@@ -1249,6 +1324,15 @@ class Aedat4Recording(Recording):
                 warn_reader(
                     f"{self.path}: FileDataTable entry points outside the file (offset "
                     f"{pk.offset}, size {pk.size}); scanning the packets"
+                )
+                return None
+            d = self._defs.get(pk.stream)
+            elem = _A4_ELEMENT_SIZE.get(d.type, 1) if d is not None else 1
+            n = pk.n or 0
+            if n < 0 or n * elem > A4_MAX_PACKET_BYTES or (self.compression == 0 and n > pk.size):
+                warn_reader(
+                    f"{self.path}: FileDataTable entry at offset {pk.offset} declares {n} "
+                    f"elements in a {pk.size}-byte packet, which cannot be; scanning the packets"
                 )
                 return None
         out.sort(key=lambda p: p.offset)
@@ -1302,6 +1386,12 @@ class Aedat4Recording(Recording):
         except _CorruptError as err:
             self._warn_damaged(pk, err)
             return None
+        except MemoryError:
+            msg = (
+                f"{self.path}: out of memory decoding the packet at offset {pk.offset - 8} "
+                f"({pk.size} bytes)"
+            )
+            raise ReaderError(msg) from None
 
     def _warn_damaged(self, pk: _A4Packet, err: Exception) -> None:
         name = self._defs[pk.stream].name if pk.stream in self._defs else pk.stream
@@ -1314,11 +1404,19 @@ class Aedat4Recording(Recording):
         self._fh.seek(pk.offset)
         return self._fh.read(pk.size)
 
+    def _cap(self, pk: _A4Packet) -> int:
+        """Most bytes packet ``pk`` may inflate to (tighter when the table gives its count)."""
+        d = self._defs.get(pk.stream)
+        elem = _A4_ELEMENT_SIZE.get(d.type) if d is not None else None
+        if elem is not None and pk.n is not None and pk.n >= 0:
+            return min(A4_MAX_PACKET_BYTES, pk.n * elem + _A4_PACKET_SLACK)
+        return A4_MAX_PACKET_BYTES
+
     def _inflate(self, body: bytes, pk: _A4Packet) -> bytes:
         if len(body) < pk.size:
             msg = f"only {len(body)} of {pk.size} bytes present"
             raise _CorruptError(msg)
-        return _decompress(body, self.compression)
+        return _decompress(body, self.compression, cap=self._cap(pk))
 
     def _count(self, pk: _A4Packet) -> int:
         """Element count of a packet from its first decompressed bytes (no full decode)."""
@@ -1327,17 +1425,27 @@ class Aedat4Recording(Recording):
         typ = self._defs[pk.stream].type
         if typ == "FRME":
             return 1
-        self._fh.seek(pk.offset)
-        body = self._fh.read(pk.size)
-        for length in (256, -1):
-            try:
-                fb = _FB(_decompress(body, self.compression, length), 4)
-                f = fb.fields(fb.root())
-                v = f[0] + fb._u("<I", f[0]) if f and f[0] else 0
-                return fb._u("<I", v) if v else 0
-            except _CorruptError:
-                continue
-        return 0
+        elem = _A4_ELEMENT_SIZE.get(typ)
+        try:
+            fb = _FB(_decompress(self._body(pk), self.compression, 256), 4)
+            f = fb.fields(fb.root())
+            v = f[0] + fb._u("<I", f[0]) if f and f[0] else 0
+            n = fb._u("<I", v) if v else 0
+            if elem is None or n * elem <= self._cap(pk):
+                return n
+        except _CorruptError:
+            pass
+        # The head does not decode or declares more elements than a packet can hold: decode
+        # the whole packet (capped) and take the length its vector really has.
+        dec = self._decode(pk)
+        if dec is None:
+            return 0
+        fb, f = dec
+        try:
+            return fb.vector(f, 0, elem or 1)[1]
+        except _CorruptError as err:
+            self._warn_damaged(pk, err)
+            return 0
 
     # ------------------------------------------------------------------ metadata
     @property
@@ -1357,12 +1465,16 @@ class Aedat4Recording(Recording):
             elif mine and d.type in ("EVTS", "FRME", "IMUS", "TRIG"):
                 t0, t1 = self._first_last_t(mine, d.type)
             kind = _A4_KIND.get(d.type, "other")
+            sensor = d.sensor if kind in ("events", "frames") else None
+            if sensor is None and kind in ("events", "frames") and mine:
+                # no usable sizeX/sizeY: infer it once here, so inspect and convert agree
+                sensor = self._infer_size(d, mine)
             out.append(
                 StreamInfo(
                     d.name,
                     kind,
                     count=count,
-                    sensor=d.sensor if kind in ("events", "frames") else None,
+                    sensor=sensor,
                     t_start_us=t0,
                     t_end_us=t1,
                     msg_type=d.type,
@@ -1457,15 +1569,57 @@ class Aedat4Recording(Recording):
         yield from ch.finish()
 
     def _infer_sensor(self, info: StreamInfo) -> SensorGeometry:
-        mx = my = 0
-        for buf, start, n in self._vectors(info, None, None, 16):
+        d = self._defs[int(info.extra["stream_id"])]
+        mine = [p for p in self._packets() if p.stream == d.id]
+        return self._infer_size(d, mine) or SensorGeometry(1, 1)
+
+    def _infer_size(self, d: _A4Stream, pks: list[_A4Packet]) -> SensorGeometry | None:
+        """Sensor of a stream without a usable sizeX/sizeY: events' extent or the first frame.
+
+        Returns None when no packet decodes. Warns once, naming the size chosen.
+        """
+        if d.type == "FRME":
+            for pk in pks:
+                dec = self._decode(pk)
+                if dec is None:
+                    return None
+                fb, f = dec
+                try:
+                    w, h = fb.get(f, 6, "<h", 0), fb.get(f, 7, "<h", 0)
+                except _CorruptError:
+                    return None
+                if w > 0 and h > 0:
+                    size = SensorGeometry(w, h)
+                    warn_reader(
+                        f"{self.path}: stream {d.name} declares no usable sizeX/sizeY; using "
+                        f"{size} from its first frame"
+                    )
+                    return size
+            return None
+        if d.type != "EVTS":
+            return None
+        mx = my = -1
+        for pk in pks:
+            dec = self._decode(pk)
+            if dec is None:
+                break
+            fb, f = dec
+            try:
+                start, n = fb.vector(f, 0, 16)
+            except _CorruptError:
+                break
             if n:
-                ev = np.frombuffer(buf, AEDAT4_EVENT_DTYPE, count=n, offset=start)
-                mx, my = max(mx, int(ev["x"].max())), max(my, int(ev["y"].max()))
+                ev = np.frombuffer(fb.buf, AEDAT4_EVENT_DTYPE, count=n, offset=start)
+                x, y = ev["x"].astype(np.int64), ev["y"].astype(np.int64)
+                mx, my = max(mx, int(x.max())), max(my, int(y.max()))
+        if mx < 0 or my < 0:
+            return None
+        size = SensorGeometry(min(mx + 1, 32768), min(my + 1, 32768))
         warn_reader(
-            f"{self.path}: stream {info.name} declares no sizeX/sizeY; using the data extent"
+            f"{self.path}: stream {d.name} declares no usable sizeX/sizeY; using {size}, "
+            "the extent of its events (inspect and convert use the same)"
         )
-        return SensorGeometry(mx + 1, my + 1)
+        return size
 
     def _iter_frames(
         self, info: StreamInfo, start_us: int | None, stop_us: int | None, chunk_size: int

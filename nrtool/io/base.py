@@ -8,6 +8,7 @@ everything. Metadata is available without reading the payload where the format a
 
 from __future__ import annotations
 
+import contextlib
 import os
 from abc import ABC, abstractmethod
 from collections.abc import Iterator
@@ -210,7 +211,11 @@ class EventWriter(ABC):
     The contract every writer keeps: output goes to a temporary name in the destination folder
     and is renamed to ``path`` only by a successful :meth:`close`; :meth:`abort` (or an
     exception inside the ``with`` block) removes it, so an interrupted write never leaves a
-    file that looks complete and never destroys an existing ``path``. Event chunks must be in
+    file that looks complete and never destroys an existing ``path``. An ``OSError`` while
+    writing (a full disk, a vanished folder) aborts the write and becomes one
+    :class:`~nrtool.errors.WriterError` naming ``path``. Opening removes the partial files of
+    the same output left by processes that no longer run (a kill leaves them behind); a partial
+    of a live process is never touched. Event chunks must be in
     time order and of the writer's sensor. Subclasses implement the format in ``_open_tmp``,
     ``_write_events``, ``_write_frames`` (optional), ``_finish`` and ``_discard``.
 
@@ -264,14 +269,36 @@ class EventWriter(ABC):
 
     # --- lifecycle ----------------------------------------------------------------------------
     def open(self) -> None:
-        """Create the temporary file."""
+        """Remove stale partials of this output, then create the temporary file."""
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._remove_stale_partials()
             self._open_tmp(self._tmp)
         except OSError as err:
-            msg = f"{self.path}: cannot create output: {err}"
+            with contextlib.suppress(OSError):
+                self._discard()
+            self._tmp.unlink(missing_ok=True)
+            msg = f"{self.path}: cannot create output: {_os_text(err)}"
             raise WriterError(msg) from err
         self._is_open = True
+
+    def _remove_stale_partials(self) -> None:
+        """Delete ``.{name}.{pid}.partial`` files of this output whose process is gone."""
+        prefix, suffix = f".{self.path.name}.", ".partial"
+        for q in self.path.parent.iterdir():
+            name = q.name
+            if not (name.startswith(prefix) and name.endswith(suffix)):
+                continue
+            pid_text = name[len(prefix) : len(name) - len(suffix)]
+            if not pid_text.isdigit() or _pid_alive(int(pid_text)):
+                continue
+            with contextlib.suppress(OSError):  # another process may have removed it first
+                q.unlink()
+
+    def _fail(self, err: OSError, doing: str) -> WriterError:
+        """Abort the write after ``err`` and return the one-line error naming the output."""
+        self.abort()
+        return WriterError(f"{self.path}: cannot write {doing}: {_os_text(err)}")
 
     def _check_open(self) -> None:
         if not self._is_open:
@@ -279,7 +306,12 @@ class EventWriter(ABC):
             raise RuntimeError(msg)
 
     def write_events(self, ev: EventArray) -> None:
-        """Append one chunk; chunks must be in time order and of this writer's sensor."""
+        """Append one chunk; chunks must be in time order and of this writer's sensor.
+
+        Raises:
+            WriterError: wrong sensor, chunks out of order, or an ``OSError`` while writing
+                (the partial file is then removed).
+        """
         self._check_open()
         if ev.sensor != self.sensor:
             msg = f"{self.path}: chunk sensor {ev.sensor} differs from the file's {self.sensor}"
@@ -289,16 +321,22 @@ class EventWriter(ABC):
         if self._last_t is not None and int(ev.t[0]) < self._last_t:
             msg = f"{self.path}: event chunks out of order (t {int(ev.t[0])} < {self._last_t})"
             raise WriterError(msg)
-        self._write_events(ev)
+        try:
+            self._write_events(ev)
+        except OSError as err:
+            raise self._fail(err, "events") from err
         self._last_t = int(ev.t[-1])
         self.n_events += len(ev)
 
     def write_frames(self, frames: FrameStream) -> None:
-        """Append a block of frames."""
+        """Append a block of frames (an ``OSError`` aborts the write, as for events)."""
         self._check_open()
         if not len(frames):
             return
-        self._write_frames(frames)
+        try:
+            self._write_frames(frames)
+        except OSError as err:
+            raise self._fail(err, "frames") from err
         self.n_frames += len(frames)
 
     def close(self) -> None:
@@ -309,17 +347,21 @@ class EventWriter(ABC):
             self._is_open = False
             self._tmp.replace(self.path)
         except OSError as err:
-            self.abort()
-            msg = f"{self.path}: cannot write ({err})"
-            raise WriterError(msg) from err
+            raise self._fail(err, "the file") from err
 
     def abort(self) -> None:
-        """Discard the partial file; an existing ``path`` is left untouched."""
+        """Discard the partial file; an existing ``path`` is left untouched.
+
+        Never raises ``OSError``: closing a file on a full disk may fail to flush, which does
+        not matter for a file that is deleted anyway.
+        """
         try:
-            self._discard()
+            with contextlib.suppress(OSError):
+                self._discard()
         finally:
             self._is_open = False
-            self._tmp.unlink(missing_ok=True)
+            with contextlib.suppress(OSError):
+                self._tmp.unlink(missing_ok=True)
 
     def __enter__(self) -> Self:
         self.open()
@@ -335,6 +377,27 @@ class EventWriter(ABC):
             self.close()
         else:
             self.abort()
+
+
+def _os_text(err: OSError) -> str:
+    """One line for an ``OSError``: ``[Errno 28] No space left on device`` or its first line."""
+    if err.errno is not None and err.strerror:
+        return f"[Errno {err.errno}] {err.strerror}"
+    text = str(err).strip()
+    return text.splitlines()[0] if text else type(err).__name__
+
+
+def _pid_alive(pid: int) -> bool:
+    """True when a process ``pid`` exists (or cannot be checked: then it is kept, to be safe)."""
+    if pid <= 0:
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # PermissionError: it exists under another user
+        return True
+    return True
 
 
 def window_slice(t: np.ndarray[Any, Any], start_us: int | None, stop_us: int | None) -> slice:

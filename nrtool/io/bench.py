@@ -16,17 +16,23 @@ rosbag2      same, sqlite3 storage, CDR                           rosbags ``dese
                                                                   message + building the arrays
 hdf5         :class:`~nrtool.io.hdf5.NrtoolHdf5Recording`          plain h5py read of the 4 columns
                                                                   (gzip file and uncompressed)
+prophesee    :class:`~nrtool.io.prophesee.PropheseeRawRecording`  expelliarmus ``Wizard.read`` of
+evt 2.0/3.0  (all chunks, validated ``EventArray`` s)             the same ``.raw`` file (a
+                                                                  structured array); the row says
+                                                                  so when expelliarmus is missing
 memory       peak traced memory while streaming a file many       the file size
              times the chunk size
 ===========  ===================================================  =================================
 
 ``ratio`` = reference time / nrtool time (> 1: nrtool is faster). Times are medians of the
-repeats. ``--quick`` uses ~200 k events and fewer repeats.
+repeats (the Prophesee rows interleave nrtool and reference repeats, so both see the same load
+on a shared machine). ``--quick`` uses ~200 k events and fewer repeats.
 """
 
 from __future__ import annotations
 
 import datetime
+import importlib
 import shutil
 import statistics
 import struct
@@ -297,6 +303,138 @@ def _bench_hdf5(tmp: Path, n: int, repeats: int) -> list[dict[str, Any]]:
     return rows
 
 
+# ------------------------------------------------------------------ Prophesee RAW
+_PROPHESEE = SensorGeometry(640, 480)
+
+
+def _prophesee_events(n: int, seed: int = 11) -> tuple[Any, Any, Any, Any]:
+    """x, y, t (µs from 0, < 16.7 s: no EVT 3.0 wrap for the reference), p of ``n`` events."""
+    rng = np.random.default_rng(seed)
+    t = np.cumsum(rng.integers(0, 3, n), dtype=np.int64)
+    return (
+        rng.integers(0, _PROPHESEE.width, n),
+        rng.integers(0, _PROPHESEE.height, n),
+        t,
+        rng.integers(0, 2, n),
+    )
+
+
+def _raw_header(evt: str) -> bytes:
+    fmt = "EVT2" if evt == "2.0" else "EVT3"
+    w, h = _PROPHESEE.width, _PROPHESEE.height
+    return (
+        f"% evt {evt}\n% format {fmt};height={h};width={w}\n% geometry {w}x{h}\n"
+        "% serial_number 00bench0\n% end\n"
+    ).encode()
+
+
+def encode_evt2(x: Any, y: Any, t: Any, p: Any) -> bytes:
+    """EVT 2.0 words of time-ordered events: a TIME_HIGH word whenever ``t >> 6`` changes."""
+    t = np.asarray(t, np.int64)
+    th = t >> 6
+    change = np.ones(len(t), np.bool_)
+    change[1:] = th[1:] != th[:-1]
+    shift = np.cumsum(change)
+    idx = np.arange(len(t)) + shift
+    out = np.empty(len(t) + int(shift[-1]) if len(t) else 0, "<u4")
+    out[idx] = (
+        (np.asarray(p, np.uint32) << 28)
+        | ((t & 0x3F).astype(np.uint32) << 22)
+        | (np.asarray(x, np.uint32) << 11)
+        | np.asarray(y, np.uint32)
+    )
+    out[idx[change] - 1] = (0x8 << 28) | (th[change] & 0xFFFFFFF).astype(np.uint32)
+    return out.tobytes()
+
+
+def encode_evt3(x: Any, y: Any, t: Any, p: Any) -> bytes:
+    """EVT 3.0 words of time-ordered events (TIME_HIGH, TIME_LOW, ADDR_Y on change, ADDR_X)."""
+    t = np.asarray(t, np.int64)
+    y = np.asarray(y, np.int64)
+    n = len(t)
+    th, tl = (t >> 12) & 0xFFF, t & 0xFFF
+    c_th = np.ones(n, np.bool_)
+    c_th[1:] = (t[1:] >> 12) != (t[:-1] >> 12)
+    c_tl = np.ones(n, np.bool_)
+    c_tl[1:] = t[1:] != t[:-1]
+    c_y = np.ones(n, np.bool_)
+    c_y[1:] = y[1:] != y[:-1]
+    per = c_th.astype(np.int64) + c_tl + c_y + 1
+    end = np.cumsum(per)
+    out = np.empty(int(end[-1]) if n else 0, "<u2")
+    pos = end - 1  # ADDR_X is the last word of each event
+    out[pos] = (0x2 << 12) | (np.asarray(p, np.int64) << 11) | np.asarray(x, np.int64)
+    pos_y = pos - 1
+    out[pos_y[c_y]] = y[c_y]  # ADDR_Y: type 0x0
+    pos_tl = pos - 1 - c_y
+    out[pos_tl[c_tl]] = (0x6 << 12) | tl[c_tl]
+    pos_th = pos_tl - 1
+    out[pos_th[c_th]] = (0x8 << 12) | th[c_th]
+    return out.tobytes()
+
+
+def _bench_prophesee(tmp: Path, n: int, repeats: int) -> list[dict[str, Any]]:
+    from nrtool.io.prophesee import PropheseeRawRecording
+
+    try:  # untyped, and optional outside the dev extra: imported as a module object
+        Wizard: Any = importlib.import_module("expelliarmus").Wizard
+    except ImportError:
+        Wizard = None  # the dev extra is absent: the rows say so
+    x, y, t, p = _prophesee_events(n)
+    rows = []
+    for evt, enc in (("2.0", encode_evt2), ("3.0", encode_evt3)):
+        path = tmp / f"bench_evt{evt[0]}.raw"
+        path.write_bytes(_raw_header(evt) + enc(x, y, t, p))
+        name = f"prophesee evt {evt}"
+
+        def ours(path: Path = path) -> int:
+            with PropheseeRawRecording(path) as rec:
+                return sum(len(c) for c in rec.events())
+
+        ours()  # compile / load the numba kernels
+        if Wizard is None:
+            t_ours, n1 = _median_time(ours, repeats)
+            rows.append(
+                {
+                    "bench": name,
+                    "events": n1,
+                    "nrtool_s": round(t_ours, 5),
+                    "nrtool_Mev_s": round(n1 / t_ours / 1e6, 2),
+                    "reference": "expelliarmus not installed (pip install -e '.[dev]')",
+                    "ratio": None,
+                    "goal": "ratio >= 1",
+                }
+            )
+            continue
+        wiz = Wizard(encoding=f"evt{evt[0]}")
+
+        def ref(path: Path = path, wiz: Any = wiz) -> int:
+            return len(wiz.read(path))
+
+        ref()
+        # interleave the repeats: on a shared machine both see the same load
+        t_a, t_b, n1, n2 = [], [], 0, 0
+        for _ in range(repeats):
+            ta, n1 = _median_time(ours, 1)
+            tb, n2 = _median_time(ref, 1)
+            t_a.append(ta)
+            t_b.append(tb)
+        if n1 != n2:  # pragma: no cover - a reader disagreement is a bug worth shouting about
+            msg = f"{name}: readers disagree: nrtool {n1}, expelliarmus {n2} events"
+            raise RuntimeError(msg)
+        rows.append(
+            _row(
+                name,
+                n1,
+                statistics.median(t_a),
+                "expelliarmus Wizard.read (structured array)",
+                statistics.median(t_b),
+                "ratio >= 1",
+            )
+        )
+    return rows
+
+
 # ------------------------------------------------------------------ memory
 def _bench_memory(tmp: Path, n: int) -> dict[str, Any]:
     from nrtool.io.aedat import Aedat4Recording, Aedat4Writer
@@ -339,6 +477,7 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
         rows = [_bench_aedat4(tmp, n, repeats)]
         rows += _bench_bags(tmp, n, repeats)
         rows += _bench_hdf5(tmp, n if quick else 5 * n, repeats)
+        rows += _bench_prophesee(tmp, n, repeats if quick else 3 * repeats)
         rows.append(_bench_memory(tmp, 1_000_000 if quick else 10_000_000))
         return rows
     finally:

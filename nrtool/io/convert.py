@@ -54,17 +54,21 @@ def summarize(rec: Recording, *, full: bool = True) -> list[StreamInfo]:
                 n_off=st.n_off,
                 t_start_us=st.t_start_us if st.count else s.t_start_us,
                 t_end_us=st.t_end_us if st.count else s.t_end_us,
+                extra={**s.extra, "time_source": "events"} if st.count else s.extra,
             )
         out.append(s)
         n_trig = getattr(rec, "trigger_counts", {}).get(s.name, 0)
         if n_trig:
+            t_range = getattr(rec, "trigger_ranges", {}).get(s.name)
             out.append(
                 StreamInfo(
                     f"{s.name} (triggers)",
                     "triggers",
                     count=n_trig,
-                    msg_type="EVT3 EXT_TRIGGER",
-                    extra={"of": s.name},
+                    t_start_us=None if t_range is None else int(t_range[0]),
+                    t_end_us=None if t_range is None else int(t_range[1]),
+                    msg_type=getattr(rec, "trigger_msg_type", "EVT3 EXT_TRIGGER"),
+                    extra={"of": s.name, "time_source": "trigger t (sensor clock)"},
                 )
             )
     return out
@@ -131,6 +135,7 @@ def convert(
     stop_s: float | None = None,
     frames: bool = True,
     on_events: Callable[[int], Any] | None = None,
+    compression: str | None = None,
 ) -> ConvertResult:
     """Convert a recording into nrtool HDF5, AEDAT 4 or MCAP, streamed chunk by chunk.
 
@@ -143,6 +148,9 @@ def convert(
         stop_s: window stop (exclusive), seconds relative to the recording start.
         frames: also convert the frame stream when the input has one.
         on_events: called with the number of events of every chunk written (progress).
+        compression: HDF5 outputs only: ``"blosc-lz4"`` (None: the default), ``"gzip"``,
+            ``"lzf"`` or ``"none"``; gzip files open in any HDF5 tool without plugins. AEDAT 4
+            and MCAP outputs keep their own compression (the value is checked, then unused).
 
     Raises:
         WriterError: unknown output suffix or an output that cannot be written.
@@ -157,6 +165,12 @@ def convert(
             f"{out}: unknown output format {out.suffix!r}; use one of {', '.join(OUTPUT_SUFFIXES)}"
         )
         raise WriterError(msg)
+    if compression is not None:
+        from nrtool.io.hdf5 import COMPRESSIONS
+
+        if compression not in COMPRESSIONS:
+            msg = f"compression must be one of {', '.join(COMPRESSIONS)}, got {compression!r}"
+            raise WriterError(msg)
     if Path(src).resolve() == out.resolve():
         msg = f"{out}: output would overwrite the input"
         raise WriterError(msg)
@@ -182,7 +196,7 @@ def convert(
         frame_size = fr_info.sensor if fr_info is not None else None
         if sensor is None:
             sensor = frame_size or SensorGeometry(1, 1)
-        writer = _writer(kind, out, sensor, frame_size, rec, ev_info)
+        writer = _writer(kind, out, sensor, frame_size, rec, ev_info, compression)
         n_ev = n_fr = 0
         with writer as w:
             if ev_info is not None:
@@ -217,6 +231,7 @@ def _writer(
     frame_size: SensorGeometry | None,
     rec: Recording,
     ev_info: StreamInfo | None,
+    compression: str | None = None,
 ) -> Any:
     if kind == "hdf5":
         from nrtool.io.hdf5 import Hdf5EventWriter
@@ -226,7 +241,7 @@ def _writer(
             "source_format": rec.format,
             "source_stream": ev_info.name if ev_info else "",
         }
-        return Hdf5EventWriter(out, sensor, attrs)
+        return Hdf5EventWriter(out, sensor, attrs, compression=compression or "blosc-lz4")
     if kind == "aedat4":
         from nrtool.io.aedat import Aedat4Writer
 

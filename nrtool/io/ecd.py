@@ -7,6 +7,11 @@ Times are converted to int64 µs by **rounding** (``0.003811`` s → 3811 µs). 
 in blocks of ``_BLOCK_LINES`` lines with pandas' C parser, so memory is bounded by the chunk
 size.
 
+A timestamp that is not finite or whose µs value does not fit an int64 (|t| > 9.2·10¹² s), and
+x or y outside 0..65535, are refused with a ``ReaderError`` naming the file and line. Frames
+listed out of order in ``images.txt`` are sorted, with a warning giving the count (events out of
+order are re-sorted, and counted, by the shared chunker).
+
 The sensor is the DAVIS240C's 240×180 unless the frames say otherwise; a file whose first block
 of events does not fit takes its size from the data (max coordinate + 1) with a warning.
 """
@@ -35,6 +40,10 @@ Ints = NDArray[np.int64]
 
 DAVIS240 = SensorGeometry(240, 180)
 _BLOCK_LINES = 1 << 20
+#: Largest |t| in seconds whose µs value fits an int64 (2**63 µs ≈ 9.2e12 s); beyond it (or
+#: inf/nan) a timestamp cannot be represented and the line is refused.
+_MAX_ABS_T_S = 9.2e12
+_MAX_COORD = 65535  # x and y are uint16 inside nrtool
 
 
 def _first_last_line(path: Path) -> tuple[bytes, bytes]:
@@ -51,6 +60,12 @@ def _first_last_line(path: Path) -> tuple[bytes, bytes]:
         tail = [ln for ln in fh.read(back).splitlines() if ln.strip()]
     last = tail[-1] if tail else b""
     return first, last
+
+
+def _line_time_us(line: bytes) -> int | None:
+    """µs time of an events line (None when it is not a representable time)."""
+    v = float(line.split()[0])
+    return int(s_to_us(v)) if abs(v) <= _MAX_ABS_T_S else None
 
 
 def read_ecd_events_block(
@@ -104,9 +119,24 @@ def _blocks(
         line0 += len(df)
         if not len(arr):
             continue
+        first_line = line0 - len(df)
+        t_s = arr[:, 0]
+        bad_t = ~(np.abs(t_s) <= _MAX_ABS_T_S)  # also catches inf and nan
+        if bool(bad_t.any()):
+            k = int(np.argmax(bad_t))
+            msg = (
+                f"{path}: line {first_line + k}: timestamp {float(t_s[k])!r} s is not a finite "
+                f"time within ±{_MAX_ABS_T_S:.3g} s (int64 µs); expected seconds"
+            )
+            raise ReaderError(msg)
         xy = arr[:, 1:3]
-        if bool((xy < 0).any()) or bool((xy != np.floor(xy)).any()):
-            msg = f"{path}: near line {line0 - len(df)}: x and y must be non-negative integers"
+        bad_xy = ~((xy >= 0) & (xy <= _MAX_COORD) & (xy == np.floor(xy))).all(axis=1)
+        if bool(bad_xy.any()):
+            k = int(np.argmax(bad_xy))
+            msg = (
+                f"{path}: line {first_line + k}: x and y must be integers in 0..{_MAX_COORD}, "
+                f"got {float(xy[k, 0])!r} {float(xy[k, 1])!r}"
+            )
             raise ReaderError(msg)
         yield (
             s_to_us(arr[:, 0]),
@@ -159,8 +189,22 @@ class EcdRecording(Recording):
                     except (ValueError, IndexError):
                         msg = f"{self.images_file}: line {i}: expected 't path', got {ln!r}"
                         raise ReaderError(msg) from None
-            t = s_to_us(np.asarray(ts, np.float64))
+            t_s = np.asarray(ts, np.float64)
+            bad = ~(np.abs(t_s) <= _MAX_ABS_T_S)
+            if bool(bad.any()):
+                k = int(np.argmax(bad))
+                msg = (
+                    f"{self.images_file}: timestamp {float(t_s[k])!r} s of {paths[k].name} is "
+                    f"not a finite time within ±{_MAX_ABS_T_S:.3g} s"
+                )
+                raise ReaderError(msg)
+            t = s_to_us(t_s)
             if len(t) > 1 and bool(np.any(t[1:] < t[:-1])):
+                n_back = int(np.count_nonzero(t[1:] < t[:-1]))
+                warn_reader(
+                    f"{self.images_file}: frame timestamps are not monotonic ({n_back} backward "
+                    "steps); frames re-sorted into time order"
+                )
                 order = np.argsort(t, kind="stable")
                 t, paths = t[order], [paths[i] for i in order]
             self._frames_index = (t, paths)
@@ -216,9 +260,9 @@ class EcdRecording(Recording):
                 t0 = t1 = None
                 try:
                     if first:
-                        t0 = int(s_to_us(float(first.split()[0])))
+                        t0 = _line_time_us(first)
                     if last:
-                        t1 = int(s_to_us(float(last.split()[0])))
+                        t1 = _line_time_us(last)
                 except (ValueError, IndexError):
                     t0 = t1 = None
                 out.append(

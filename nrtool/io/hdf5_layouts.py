@@ -46,9 +46,22 @@ from nrtool.errors import ReaderError
 from nrtool.io._chunks import EventChunker, warn_reader
 from nrtool.io.base import Recording, StreamInfo, window_slice
 
-__all__ = ["ForeignHdf5Recording", "MvsecSequenceRecording", "detect_layout"]
+__all__ = [
+    "ForeignHdf5Recording",
+    "MvsecSequenceRecording",
+    "check_dataset",
+    "check_links",
+    "detect_layout",
+    "int_attr",
+]
 
 _READ_ROWS = 1 << 20
+#: Largest ratio of declared to stored bytes a dataset may show. Measured on constant data in
+#: 64 k-element chunks: gzip ≈ 990:1, Blosc-LZ4 ≈ 240:1, LZF ≈ 88:1; twice gzip's ratio leaves
+#: room for real files and still bounds what a small file can make a reader stream.
+MAX_COMPRESSION_RATIO = 2048
+#: Declared bytes always allowed on top of the ratio bound (tiny datasets, headers).
+_SLACK_BYTES = 1 << 20
 Cols = tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]
 
 
@@ -72,6 +85,159 @@ def _read(ds: Any, sl: Any, path: Path) -> NDArray[Any]:
         else:
             msg = f"{path}: cannot read {ds.name}[{sl}]: {text.splitlines()[0] if text else err}"
         raise ReaderError(msg) from None
+
+
+def check_links(h5: Any, path: Path) -> None:
+    """Refuse HDF5 external links anywhere in an open file.
+
+    An external link makes HDF5 open another file named inside this one; reading it would
+    copy another local file's data into nrtool's outputs. Datasets with external storage or
+    virtual (VDS) layouts are refused by :func:`check_dataset`.
+
+    Raises:
+        ReaderError: naming the file and the link.
+    """
+    h5py = _h5py()
+
+    found: list[tuple[str, Any]] = []
+
+    def visit(name: str, link: Any) -> bool | None:
+        # an exception raised inside h5py's visitor is mangled; stop and raise outside
+        if isinstance(link, h5py.ExternalLink):
+            found.append((name, link))
+            return True
+        return None
+
+    h5.visititems_links(visit)
+    if found:
+        name, link = found[0]
+        msg = (
+            f"{path}: /{name} is an external link to {link.filename}:{link.path}; "
+            "nrtool does not follow links out of an input file"
+        )
+        raise ReaderError(msg)
+
+
+def check_dataset(
+    ds: Any, path: Path, *, ndim: tuple[int, ...] | None = None, kinds: str = "uifb"
+) -> Any:
+    """Check one dataset before reading it; return it.
+
+    Refuses what is not a dataset, external storage and virtual datasets (both read bytes
+    from other files), a rank or dtype kind other than expected, and a declared size the file
+    cannot hold: a chunk never written (it reads as the fill value) or more than
+    :data:`MAX_COMPRESSION_RATIO` times the bytes stored.
+
+    Args:
+        ds: the h5py object.
+        path: the file, for messages.
+        ndim: accepted ranks, or None for any.
+        kinds: accepted numpy dtype kinds (``"u"`` unsigned, ``"i"`` signed, ``"f"`` float,
+            ``"b"`` bool).
+
+    Raises:
+        ReaderError: naming the file and the dataset.
+    """
+    h5py = _h5py()
+    if not isinstance(ds, h5py.Dataset):
+        msg = f"{path}: {getattr(ds, 'name', ds)} is not a dataset"
+        raise ReaderError(msg)
+    name = ds.name
+    if ds.is_virtual:
+        msg = f"{path}: dataset {name} is a virtual dataset (its data lives in other files)"
+        raise ReaderError(msg)
+    if ds.external:
+        files = ", ".join(sorted({str(e[0]) for e in ds.external}))
+        msg = f"{path}: dataset {name} uses HDF5 external storage ({files}); refused"
+        raise ReaderError(msg)
+    if ndim is not None and ds.ndim not in ndim:
+        want = " or ".join(f"{k}-D" for k in ndim)
+        msg = f"{path}: dataset {name} has shape {ds.shape}, expected {want}"
+        raise ReaderError(msg)
+    if ds.dtype.kind not in kinds:
+        msg = f"{path}: dataset {name} has dtype {ds.dtype}, expected a numeric column"
+        raise ReaderError(msg)
+    declared = int(np.prod(ds.shape, dtype=object)) * int(ds.dtype.itemsize)
+    if declared == 0:
+        return ds
+    stored = int(ds.id.get_storage_size())
+    if ds.chunks is not None:
+        need = 1
+        for size, c in zip(ds.shape, ds.chunks, strict=True):
+            need *= -(-int(size) // int(c))
+        have = int(ds.id.get_num_chunks())
+        if have < need:
+            msg = (
+                f"{path}: dataset {name} declares {ds.shape[0]} rows but only {have} of its "
+                f"{need} chunks are written (damaged or crafted file)"
+            )
+            raise ReaderError(msg)
+    elif stored < declared:
+        msg = (
+            f"{path}: dataset {name} declares {ds.shape[0]} rows ({declared} bytes) but stores "
+            f"{stored} bytes (damaged or crafted file)"
+        )
+        raise ReaderError(msg)
+    if declared > MAX_COMPRESSION_RATIO * stored + _SLACK_BYTES:
+        msg = (
+            f"{path}: dataset {name} declares {ds.shape[0]} rows ({declared} bytes) in "
+            f"{stored} stored bytes, more than {MAX_COMPRESSION_RATIO}:1 compression "
+            "(damaged or crafted file)"
+        )
+        raise ReaderError(msg)
+    return ds
+
+
+def int_attr(obj: Any, name: str, path: Path, lo: int, hi: int, default: int | None = None) -> int:
+    """An integer attribute within ``[lo, hi]``.
+
+    Raises:
+        ReaderError: missing (without ``default``), not an integer, or out of range; the
+            message names the file and the attribute.
+    """
+    if name not in obj.attrs:
+        if default is not None:
+            return default
+        msg = f"{path}: missing attribute {name!r}"
+        raise ReaderError(msg)
+    raw = obj.attrs[name]
+    v = np.asarray(raw)
+    if v.shape != () or v.dtype.kind not in "ui":
+        msg = f"{path}: attribute {name!r} is {raw!r}, expected an integer"
+        raise ReaderError(msg)
+    val = int(v)
+    if not lo <= val <= hi:
+        msg = f"{path}: attribute {name!r} is {val}, expected {lo}..{hi}"
+        raise ReaderError(msg)
+    return val
+
+
+def _columns(
+    g: Any, names: tuple[str, ...], path: Path, kinds: tuple[str, ...]
+) -> tuple[list[Any], int]:
+    """Check 1-D columns of one length; return them and the length."""
+    cols = []
+    for k, kind in zip(names, kinds, strict=True):
+        if k not in g:
+            msg = f"{path}: missing dataset {g.name.rstrip('/')}/{k}"
+            raise ReaderError(msg)
+        cols.append(check_dataset(g[k], path, ndim=(1,), kinds=kind))
+    n = int(cols[2].shape[0])  # the time column
+    for c in cols:
+        if int(c.shape[0]) != n:
+            msg = f"{path}: dataset {c.name} has {c.shape[0]} rows, {cols[2].name} has {n}"
+            raise ReaderError(msg)
+    return cols, n
+
+
+def _seconds_to_us(v: NDArray[Any], ds: Any, path: Path) -> NDArray[np.int64]:
+    """Float seconds → int64 µs, refusing NaN, infinities and values beyond ±10⁶ years."""
+    arr = np.asarray(v, np.float64)
+    if len(arr) and not bool(np.all(np.abs(arr) < 3.0e13)):  # also False for NaN
+        bad = arr[~(np.abs(arr) < 3.0e13)][0]
+        msg = f"{path}: dataset {ds.name} holds the time {bad} s, not a finite time"
+        raise ReaderError(msg)
+    return s_to_us(arr)
 
 
 @dataclass
@@ -126,14 +292,23 @@ def detect_layout(h5: Any) -> str | None:
     return None
 
 
-def _attr_sensor(*objs: Any) -> SensorGeometry | None:
+def _attr_sensor(path: Path, *objs: Any) -> SensorGeometry | None:
     for o in objs:
         a = o.attrs
         if "width" in a and "height" in a:
-            return SensorGeometry(int(a["width"]), int(a["height"]))
+            return SensorGeometry(
+                int_attr(o, "width", path, 1, 65536), int_attr(o, "height", path, 1, 65536)
+            )
         if "sensor_resolution" in a:
-            r = [int(v) for v in np.asarray(a["sensor_resolution"]).ravel()[:2]]
-            return SensorGeometry(r[1], r[0])  # event_utils stores (height, width)
+            r = np.asarray(a["sensor_resolution"]).ravel()
+            if r.dtype.kind not in "uif" or len(r) < 2 or not bool(np.all(np.isfinite(r[:2]))):
+                msg = f"{path}: attribute 'sensor_resolution' is {r!r}, expected (height, width)"
+                raise ReaderError(msg)
+            h, w = int(r[0]), int(r[1])  # event_utils stores (height, width)
+            if not (1 <= h <= 65536 and 1 <= w <= 65536) or h != r[0] or w != r[1]:
+                msg = f"{path}: attribute 'sensor_resolution' is {r[:2]}, expected 1..65536 each"
+                raise ReaderError(msg)
+            return SensorGeometry(w, h)
     return None
 
 
@@ -142,8 +317,16 @@ def _bisect(src: _EventSource, value: int) -> int:
     lo, hi = 0, src.n
     if src.index is not None:
         a, b = src.index(value)
-        # Trust the index only where it brackets the value (layouts differ in its origin).
-        if (a == 0 or src.time_at(a - 1) < value) and (b >= src.n or src.time_at(b) >= value):
+        # Trust the index only where it brackets the value (layouts differ in its origin);
+        # entries outside [0, n] are damage, and the binary search below needs no index.
+        if not 0 <= a <= b <= src.n:
+            if not src.extra.get("_index_warned"):
+                src.extra["_index_warned"] = True
+                warn_reader(
+                    f"{src.extra.get('_path', '')}: ms_to_idx is damaged (entries {a}..{b} "
+                    f"outside 0..{src.n}); windows are found by binary search on t"
+                )
+        elif (a == 0 or src.time_at(a - 1) < value) and (b >= src.n or src.time_at(b) >= value):
             lo, hi = a, max(a, b)
     while lo < hi:
         mid = (lo + hi) // 2
@@ -168,6 +351,7 @@ class ForeignHdf5Recording(Recording):
             msg = f"{self.path}: not a readable HDF5 file ({err})"
             raise ReaderError(msg) from None
         try:
+            check_links(self._h5, self.path)
             self.layout = layout or detect_layout(self._h5)
             if self.layout is None:
                 names = ", ".join(sorted(self._h5.keys())[:12]) or "none"
@@ -177,7 +361,13 @@ class ForeignHdf5Recording(Recording):
                 )
                 raise ReaderError(msg)  # noqa: TRY301 - the handler only closes the file
             self.format = f"hdf5-{self.layout}"
-            self._events, self._frames = getattr(self, f"_open_{self.layout.replace('-', '_')}")()
+            opener = getattr(self, f"_open_{self.layout.replace('-', '_')}")
+            try:
+                self._events, self._frames = opener()
+            except (ValueError, TypeError, KeyError, IndexError) as err:
+                # the checks above name the field; this is the net for the shapes they miss
+                msg = f"{self.path}: malformed {self.layout} layout ({err})"
+                raise ReaderError(msg) from err
         except BaseException:
             self._h5.close()
             raise
@@ -187,9 +377,15 @@ class ForeignHdf5Recording(Recording):
     def _open_dsec(self) -> tuple[list[_EventSource], list[_FrameSource]]:
         h5, g, path = self._h5, self._h5["events"], self.path
         off_ds = g["t_offset"] if "t_offset" in g else h5.get("t_offset")
-        t_off = int(np.asarray(off_ds[()])) if off_ds is not None else 0
-        n = int(g["t"].shape[0])
-        cols = [g[k] for k in ("x", "y", "t", "p")]
+        t_off = 0
+        if off_ds is not None:
+            check_dataset(off_ds, path, ndim=(0, 1), kinds="ui")
+            off = np.asarray(off_ds[()]).ravel()
+            if off.size != 1 or abs(int(off[0])) >= 1 << 62:
+                msg = f"{path}: dataset {off_ds.name} is {off}, expected one integer in µs"
+                raise ReaderError(msg)
+            t_off = int(off[0])
+        cols, n = _columns(g, ("x", "y", "t", "p"), path, ("ui", "ui", "ui", "uib"))
 
         def read(a: int, b: int) -> Cols:
             x, y, t, p = (_read(c, slice(a, b), path) for c in cols)
@@ -202,6 +398,14 @@ class ForeignHdf5Recording(Recording):
 
         ms = g["ms_to_idx"] if "ms_to_idx" in g else h5.get("ms_to_idx")
         index = None
+        if ms is not None:
+            check_dataset(ms, path)
+            if ms.ndim != 1 or ms.dtype.kind not in "ui":
+                warn_reader(
+                    f"{path}: {ms.name} is damaged ({ms.dtype} {ms.shape}, expected 1-D "
+                    "integers); windows are found by binary search on t"
+                )
+                ms = None
         if ms is not None and len(ms):
             n_ms = len(ms)
 
@@ -213,32 +417,48 @@ class ForeignHdf5Recording(Recording):
                     return int(ms[n_ms - 1]), n
                 return int(ms[k]), int(ms[k + 1]) if k + 1 < n_ms else n
 
-        sensor = _attr_sensor(h5, g)
+        sensor = _attr_sensor(path, h5, g)
         src = _EventSource(
             "events", n, read, lambda i: int(cols[2][i]) + t_off, sensor, index, {"t_offset": t_off}
         )
+        src.extra["_path"] = str(path)
         if sensor is None and n:
             src.sensor = self._extent(src, default=SensorGeometry(640, 480))
         return [src], []
 
     def _open_event_utils(self) -> tuple[list[_EventSource], list[_FrameSource]]:
         h5, g, path = self._h5, self._h5["events"], self.path
-        cols = [g[k] for k in ("xs", "ys", "ts", "ps")]
-        n = int(cols[2].shape[0])
+        cols, n = _columns(g, ("xs", "ys", "ts", "ps"), path, ("uif", "uif", "uif", "uifb"))
 
         def read(a: int, b: int) -> Cols:
             x, y, t, p = (_read(c, slice(a, b), path) for c in cols)
-            return (x.astype(np.int64), y.astype(np.int64), s_to_us(t), (p > 0).astype(np.int64))
+            return (
+                _coord(x),
+                _coord(y),
+                _seconds_to_us(t, cols[2], path),
+                (p > 0).astype(np.int64),
+            )
 
-        src = _EventSource(
-            "events", n, read, lambda i: int(s_to_us(cols[2][i])), _attr_sensor(h5, g)
-        )
+        def time_at(i: int) -> int:
+            return int(_seconds_to_us(np.asarray([cols[2][i]]), cols[2], path)[0])
+
+        src = _EventSource("events", n, read, time_at, _attr_sensor(path, h5, g))
         frames: list[_FrameSource] = []
         if "images" in h5:
             ig = h5["images"]
             names = sorted(ig.keys())
-            ts = s_to_us([float(ig[k].attrs.get("timestamp", np.nan)) for k in names])
+            for k in names:
+                check_dataset(ig[k], path, ndim=(2, 3), kinds="uif")
+            raw = np.asarray([ig[k].attrs.get("timestamp", np.nan) for k in names], np.float64)
+            if len(raw) and not bool(np.all(np.abs(raw) < 3.0e13)):
+                bad = names[int(np.argmin(np.abs(raw) < 3.0e13))]
+                msg = f"{path}: images/{bad} has no finite attribute 'timestamp' (seconds)"
+                raise ReaderError(msg)
+            ts = s_to_us(raw)
             order = np.argsort(ts, kind="stable")
+            n_late = int(np.count_nonzero(ts < np.maximum.accumulate(ts))) if len(ts) else 0
+            if n_late:
+                warn_reader(f"{path}: {n_late} frames out of time order were re-sorted")
             names = [names[i] for i in order]
             if names:
                 frames.append(
@@ -263,19 +483,30 @@ class ForeignHdf5Recording(Recording):
         ix, iy, it, ip = order
         path = self.path
 
+        check_dataset(ds, path, ndim=(2,), kinds="uif")
+        if ds.shape[1] < 4:
+            msg = f"{path}: dataset {ds.name} has shape {ds.shape}, expected (N, 4) rows"
+            raise ReaderError(msg)
+
+        def times(v: NDArray[Any]) -> NDArray[np.int64]:
+            if seconds:
+                return _seconds_to_us(v, ds, path)
+            if v.dtype.kind == "f":
+                # integer µs stored as floats: refuse what int64 cannot hold (NaN, inf)
+                return _seconds_to_us(np.asarray(v, np.float64) / 1e6, ds, path)
+            return np.asarray(v).astype(np.int64)
+
         def read(a: int, b: int) -> Cols:
             rows = _read(ds, slice(a, b), path)
-            t = s_to_us(rows[:, it]) if seconds else rows[:, it].astype(np.int64)
             return (
-                rows[:, ix].astype(np.int64),
-                rows[:, iy].astype(np.int64),
-                t,
+                _coord(rows[:, ix]),
+                _coord(rows[:, iy]),
+                times(rows[:, it]),
                 (rows[:, ip] > 0).astype(np.int64),
             )
 
         def time_at(i: int) -> int:
-            v = ds[i, it]
-            return int(s_to_us(v)) if seconds else int(v)
+            return int(times(np.asarray([ds[i, it]]))[0])
 
         return read, time_at
 
@@ -285,12 +516,14 @@ class ForeignHdf5Recording(Recording):
         read, time_at = self._table(ds, (1, 2, 0, 3), seconds=False)
         frames: list[_FrameSource] = []
         if "frame" in h5 and "frame_ts" in h5:
-            fd = h5["frame"]
-            ft = np.asarray(h5["frame_ts"][()]).astype(np.int64)
+            fd = check_dataset(h5["frame"], self.path, ndim=(3, 4), kinds="uif")
+            fts = check_dataset(h5["frame_ts"], self.path, ndim=(1,), kinds="ui")
+            ft = np.asarray(fts[()]).astype(np.int64)
+            _same_length(fd, fts, self.path)
             frames.append(
                 _FrameSource("frames", ft, lambda a, b: np.asarray(fd[a:b]), tuple(fd.shape[1:]))
             )
-        src = _EventSource("events", int(ds.shape[0]), read, time_at, _attr_sensor(h5))
+        src = _EventSource("events", int(ds.shape[0]), read, time_at, _attr_sensor(self.path, h5))
         if src.sensor is None:
             src.sensor = (
                 SensorGeometry(frames[0].shape[1], frames[0].shape[0])
@@ -339,8 +572,10 @@ class ForeignHdf5Recording(Recording):
             name = "events" if not evs else f"events_{side}"
             sensor = SensorGeometry(346, 260)
             if "image_raw" in g and "image_raw_ts" in g:
-                fd = g["image_raw"]
-                ft = s_to_us(np.asarray(g["image_raw_ts"][()]))
+                fd = check_dataset(g["image_raw"], self.path, ndim=(3, 4), kinds="uif")
+                fts = check_dataset(g["image_raw_ts"], self.path, ndim=(1,), kinds="uif")
+                _same_length(fd, fts, self.path)
+                ft = _seconds_to_us(np.asarray(fts[()]), fts, self.path)
                 frames.append(
                     _FrameSource(
                         "frames" if not frames else f"frames_{side}",
@@ -357,7 +592,10 @@ class ForeignHdf5Recording(Recording):
 
     def _open_table_xytp(self) -> tuple[list[_EventSource], list[_FrameSource]]:
         h5 = self._h5
-        ds = h5["events"]
+        ds = check_dataset(h5["events"], self.path, ndim=(2,), kinds="uif")
+        if ds.shape[1] < 4:
+            msg = f"{self.path}: dataset {ds.name} has shape {ds.shape}, expected (N, 4) rows"
+            raise ReaderError(msg)
         head = np.asarray(ds[: min(int(ds.shape[0]), 10_000)], np.float64)
         order: tuple[int, int, int, int] = (0, 1, 2, 3)
         it = 2
@@ -374,7 +612,7 @@ class ForeignHdf5Recording(Recording):
             int(ds.shape[0]),
             read,
             time_at,
-            _attr_sensor(h5),
+            _attr_sensor(self.path, h5),
             extra={"columns": "txyp" if it == 0 else "xytp", "time_unit": "s" if seconds else "us"},
         )
         if src.sensor is None:
@@ -464,6 +702,19 @@ class ForeignHdf5Recording(Recording):
         """Close the HDF5 file."""
         if self._h5.id.valid:
             self._h5.close()
+
+
+def _coord(v: NDArray[Any]) -> NDArray[np.int64]:
+    """Pixel coordinates as int64; NaN and infinities become -1, which the chunker drops."""
+    if v.dtype.kind == "f":
+        v = np.where(np.isfinite(v) & (np.abs(v) < 1 << 30), v, -1)
+    return np.asarray(v).astype(np.int64)
+
+
+def _same_length(data: Any, t: Any, path: Path) -> None:
+    if int(data.shape[0]) != int(t.shape[0]):
+        msg = f"{path}: dataset {data.name} has {data.shape[0]} frames, {t.name} has {t.shape[0]}"
+        raise ReaderError(msg)
 
 
 def _to_frames(data: NDArray[Any], t: NDArray[np.int64], path: Path) -> FrameStream:

@@ -76,10 +76,16 @@ class McapRecording(MessageRecording):
                     msg = f"{f}: not an MCAP file (expected the MCAP magic at offset 0)"
                     raise ReaderError(msg)
         self._summaries: list[Any] = [self._summary(f) for f in self.files]
+        if not files:
+            from nrtool.io.rosbag import mark_piece
+
+            mark_piece(self, self.path)  # one file of a split ROS 2 bag says so
         self._topic_list: list[TopicInfo] | None = None
         self._ts: Any = None
         self._channels: dict[str, list[tuple[int, int]]] = {}  # topic → (file index, channel id)
         self._profile = ""
+        #: (file index, channel id) → first, last log time ns, for files read linearly
+        self._scan_ranges: dict[tuple[int, int], tuple[int, int]] = {}
 
     def _summary(self, f: Path) -> Any:
         from mcap.reader import make_reader
@@ -131,7 +137,11 @@ class McapRecording(MessageRecording):
                     channels[(k, rec.id)] = rec
                     counts.setdefault((k, rec.id), 0)
                 elif isinstance(rec, Message):
-                    counts[(k, rec.channel_id)] = counts.get((k, rec.channel_id), 0) + 1
+                    key = (k, rec.channel_id)
+                    counts[key] = counts.get(key, 0) + 1
+                    t = int(rec.log_time)
+                    lo, hi = self._scan_ranges.get(key, (t, t))
+                    self._scan_ranges[key] = (min(lo, t), max(hi, t))
                 elif isinstance(rec, Header):
                     self._profile = rec.profile
         return schemas, channels, counts
@@ -220,6 +230,70 @@ class McapRecording(MessageRecording):
                     if (start_ns is None or t >= start_ns) and (stop_ns is None or t < stop_ns):
                         yield rec.data, t
 
+    def _log_range(self, topic: str) -> tuple[int, int] | None:
+        """Log-time range [ns] of a topic from the message indexes, without decompressing.
+
+        Each chunk index names the offset of the chunk's MessageIndex record per channel (log
+        time, offset pairs stored outside the compressed chunk); only the chunks that can hold
+        the topic's first or last message are looked at. Files read linearly (no summary) use
+        the ranges gathered by that scan; a summary without chunk indexes gives None.
+        """
+        self._topics()
+        lo: int | None = None
+        hi: int | None = None
+        for k, cid in self._channels.get(topic, []):
+            r = self._scan_ranges.get((k, cid))
+            if r is None:
+                r = self._index_range(k, cid)
+            if r is not None:
+                lo = r[0] if lo is None else min(lo, r[0])
+                hi = r[1] if hi is None else max(hi, r[1])
+        return None if lo is None or hi is None else (lo, hi)
+
+    def _index_range(self, k: int, cid: int) -> tuple[int, int] | None:
+        s = self._summaries[k]
+        if s is None or not s.chunk_indexes:
+            return None
+        cands = [c for c in s.chunk_indexes if cid in c.message_index_offsets]
+        if not cands:
+            return None
+        f = self.files[k]
+        size = f.stat().st_size
+        lo: int | None = None
+        hi: int | None = None
+        with f.open("rb") as fh:
+            # chunks by start time for the first message, by end time for the last; stop as
+            # soon as no later chunk can beat the best time found
+            for c in sorted(cands, key=lambda c: c.message_start_time):
+                if lo is not None and c.message_start_time >= lo:
+                    break
+                t = self._index_times(fh, c.message_index_offsets[cid], size)
+                if t is not None:
+                    lo = int(t.min()) if lo is None else min(lo, int(t.min()))
+            for c in sorted(cands, key=lambda c: -c.message_end_time):
+                if hi is not None and c.message_end_time <= hi:
+                    break
+                t = self._index_times(fh, c.message_index_offsets[cid], size)
+                if t is not None:
+                    hi = int(t.max()) if hi is None else max(hi, int(t.max()))
+        return None if lo is None or hi is None else (lo, hi)
+
+    @staticmethod
+    def _index_times(fh: IO[bytes], offset: int, size: int) -> NDArray[np.uint64] | None:
+        """Log times of one MessageIndex record (opcode 0x07), None when it is not one."""
+        if not 0 <= offset < size - 15:
+            return None
+        fh.seek(offset)
+        head = fh.read(9 + 6)
+        if len(head) < 15 or head[0] != 0x07:
+            return None
+        (rl,) = struct.unpack_from("<I", head, 11)
+        if rl % 16 or offset + 15 + rl > size:  # a damaged index: say nothing, the read will
+            return None
+        body = fh.read(rl)
+        t = np.frombuffer(body, "<u8").reshape(-1, 2)[:, 0]
+        return t if len(t) else None
+
     @property
     def metadata(self) -> dict[str, Any]:
         """Profile, library and statistics from the summary (when present)."""
@@ -234,6 +308,8 @@ class McapRecording(MessageRecording):
                 chunk_count=int(st.chunk_count),
             )
         out["has_summary"] = [x is not None for x in self._summaries]
+        if self.piece_note:
+            out["piece"] = self.piece_note
         return out
 
 

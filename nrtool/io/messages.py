@@ -71,6 +71,7 @@ __all__ = [
     "normalize_msgtype",
     "parse_event_packet",
     "register_schema",
+    "stamp_path",
     "stream_kind",
 ]
 
@@ -860,6 +861,9 @@ class PacketDecoder:
         self.n_triggers = 0
         self.triggers: list[NDArray[np.int64]] = []
         self.keep_triggers = False
+        #: first and last external-trigger time [µs] (EVT 3.0), None before the first trigger
+        self.trigger_t_first: int | None = None
+        self.trigger_t_last: int | None = None
 
     def decode(self, pkt: EventPacket) -> EventBlock:
         """Decode one packet.
@@ -871,6 +875,12 @@ class PacketDecoder:
         if enc == "evt3":
             blk, trig = decode_evt3(pkt.events, self._evt3, pkt.is_bigendian)
             self.n_triggers += len(trig)
+            if len(trig):
+                lo, hi = int(trig[:, 0].min()), int(trig[:, 0].max())
+                if self.trigger_t_first is None or lo < self.trigger_t_first:
+                    self.trigger_t_first = lo
+                if self.trigger_t_last is None or hi > self.trigger_t_last:
+                    self.trigger_t_last = hi
             if self.keep_triggers and len(trig):
                 self.triggers.append(trig)
         elif enc == "libcaer_cmp":
@@ -1015,6 +1025,52 @@ def decode_compressed_image(
     return np.ascontiguousarray(img, np.uint8), ("gray" if img.ndim == 2 else "bgr"), stamp
 
 
+# ================================================================== stamps
+_HEADER = "std_msgs/msg/Header"
+_TIME = "builtin_interfaces/msg/Time"
+
+
+def stamp_path(ts: Any, msgtype: str) -> str | None:
+    """Where a message type keeps its time stamp, from its (stored) definition.
+
+    Returns:
+        ``"<field>.stamp"`` for a top-level ``std_msgs/Header``; ``"stamp"`` for a top-level
+        ``builtin_interfaces/Time`` named ``stamp`` (ROS 2 ``rcl_interfaces/Log``);
+        ``"<field>[].header.stamp"`` for a message that is one sequence of stamped messages
+        (``tf/tfMessage``, ``tf2_msgs/TFMessage``); None when it has no stamp.
+    """
+    if ts is None or msgtype not in ts.fielddefs:
+        return None
+    fields = ts.fielddefs[msgtype][1]
+    for name, (node, spec) in fields:
+        if int(node) == 2 and spec == _HEADER:
+            return f"{name}.stamp"
+    for name, (node, spec) in fields:
+        if int(node) == 2 and spec == _TIME and name == "stamp":
+            return "stamp"
+    if len(fields) == 1:
+        name, (node, spec) = fields[0]
+        if int(node) == 4 and int(spec[0][0]) == 2:
+            inner = ts.fielddefs.get(spec[0][1])
+            if inner and inner[1] and int(inner[1][0][1][0]) == 2 and inner[1][0][1][1] == _HEADER:
+                return f"{name}[].header.stamp"
+    return None
+
+
+def _time_ns(stamp: Any) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def _first_of(
+    gen: Iterator[tuple[bytes | memoryview, int]],
+) -> tuple[bytes | memoryview, int] | None:
+    """First item of a message generator, which is then closed (its file handles freed)."""
+    try:
+        return next(gen, None)
+    finally:
+        getattr(gen, "close", lambda: None)()
+
+
 # ================================================================== per-topic decoding
 @dataclass
 class TopicInfo:
@@ -1119,6 +1175,10 @@ class MessageRecording(Recording):
         self._sensor_cache: dict[str, SensorGeometry | None] = {}
         #: external-trigger counts of event topics, filled by a complete read
         self.trigger_counts: dict[str, int] = {}
+        #: first and last external-trigger time [µs] of event topics, filled by a complete read
+        self.trigger_ranges: dict[str, tuple[int, int]] = {}
+        #: set when this is one file of a split ROS 2 bag: which piece of which bag
+        self.piece_note = ""
 
     # -- subclass interface -------------------------------------------------------------------
     def _topics(self) -> list[TopicInfo]:
@@ -1132,6 +1192,86 @@ class MessageRecording(Recording):
     ) -> Iterator[tuple[bytes | memoryview, int]]:
         """Yield (serialised bytes, log time ns) of one topic in log-time order."""
         raise NotImplementedError
+
+    def _log_range(self, topic: str) -> tuple[int, int] | None:
+        """First and last log (receive) time [ns] of a topic from the file's index, no payload.
+
+        None when the format keeps no such index (then no time range is reported cheaply).
+        """
+        return None
+
+    def _edge_messages(
+        self, topic: str
+    ) -> tuple[tuple[bytes | memoryview, int], tuple[bytes | memoryview, int]] | None:
+        """The first and the last message (bytes, log time ns) of a topic, or None if empty.
+
+        The last one is reached by seeking to the indexed last log time, so only the edge
+        messages are read.
+        """
+        rng = self._log_range(topic)
+        if rng is None:
+            return None
+        first = _first_of(self._raw_messages(topic))
+        if first is None:
+            return None
+        last = first
+        gen = self._raw_messages(topic, rng[1], None)
+        try:
+            for item in gen:  # normally one message (several only when they share the time)
+                last = item
+        finally:
+            getattr(gen, "close", lambda: None)()  # free the reader's cursor/file handle
+        return first, last
+
+    def _time_range(self, t: TopicInfo) -> tuple[int, int, str, str] | None:
+        """Time range of a topic without a scan: ``(t_start_us, t_end_us, source, note)``.
+
+        ``source`` is the stamp path (``"header.stamp"``, ``"stamp"``,
+        ``"transforms[].header.stamp"``) when the type carries stamps and the first and last
+        messages have them set, otherwise ``"log_time"`` (the bag's receive time, from its
+        index); ``note`` says why stamps were not used, when they were expected.
+        """
+        edges = self._edge_messages(t.name)
+        if edges is None:
+            return None
+        (r0, l0), (r1, l1) = edges
+        note = ""
+        path = stamp_path(self._typestore(), t.msgtype)
+        if path is not None:
+            try:
+                s0 = self._stamps(t, path, r0)
+                s1 = self._stamps(t, path, r1)
+            except (ReaderError, ValueError, AttributeError, TypeError) as err:
+                note = f"{path} unreadable ({str(err).splitlines()[0] if str(err) else err!r})"
+            else:
+                if s0 is not None and s1 is not None and s0[0] > 0 and s1[0] > 0:
+                    lo, hi = min(s0[0], s1[0]), max(s0[1], s1[1])
+                    return lo // 1000, hi // 1000, path, ""
+                note = f"{path} unset (0) in the first or last message"
+        return min(l0, l1) // 1000, max(l0, l1) // 1000, "log_time", note
+
+    def _stamps(self, t: TopicInfo, path: str, raw: bytes | memoryview) -> tuple[int, int] | None:
+        """Smallest and largest stamp [ns] in one message (several for TF), None if it has none.
+
+        A ``std_msgs/Header`` in first position is read straight from the bytes (frames and
+        event messages can be megabytes); any other placement goes through the generic
+        deserialiser, which is fine for the two small messages read.
+        """
+        ts = self._typestore()
+        first = ts.fielddefs[t.msgtype][1][0]
+        if path == f"{first[0]}.stamp" and int(first[1][0]) == 2 and first[1][1] == _HEADER:
+            ns = _Buf(raw, t.serialization).header()
+            return ns, ns
+        msg = TopicDecoder(t, ts, str(self.path))._generic(raw)
+        if path.endswith("[].header.stamp"):
+            items = getattr(msg, path.split("[", 1)[0])
+            vals = [_time_ns(x.header.stamp) for x in items]
+            return (min(vals), max(vals)) if vals else None
+        obj = msg
+        for part in path.split("."):
+            obj = getattr(obj, part)
+        ns = _time_ns(obj)
+        return ns, ns
 
     # -- pose topics ---------------------------------------------------------------------------
     def pose_topics(self) -> list[str]:
@@ -1256,18 +1396,54 @@ class MessageRecording(Recording):
                 extra = {"messages": t.count, "serialization": t.serialization, **t.extra}
                 if not t.fast:
                     extra["decoder"] = "generic (stored definition differs from the built-in)"
+                if self.piece_note:
+                    extra["bag_piece"] = self.piece_note
+                t0 = t1 = None
+                if t.count != 0:
+                    t0, t1 = self._stream_times(t, kind, extra)
                 out.append(
                     StreamInfo(
                         t.name,
                         kind,
                         count=t.count if kind != "events" else (0 if t.count == 0 else None),
                         sensor=sensor,
+                        t_start_us=t0,
+                        t_end_us=t1,
                         msg_type=t.msgtype,
                         extra=extra,
                     )
                 )
             self._streams = out
         return self._streams
+
+    def _stream_times(
+        self, t: TopicInfo, kind: str, extra: dict[str, Any]
+    ) -> tuple[int | None, int | None]:
+        """t_start_us/t_end_us of a stream; fills ``extra`` with where they come from.
+
+        ``extra["log_time_range_us"]``: first/last receive time [µs] from the index (every
+        stream). Event streams keep t_start/t_end None here: their times are the events' own
+        (sensor clock for EVT 3.0, unrelated to stamps), filled by the counting pass of
+        ``inspect`` (``time_source = "events"``). Other streams: from the stamps of their first
+        and last message, else the receive times (``time_source`` says which).
+        """
+        rng = self._log_range(t.name)
+        if rng is not None:
+            extra["log_time_range_us"] = [rng[0] // 1000, rng[1] // 1000]
+        if kind == "events":
+            extra["time_source"] = "events"
+            return None, None
+        try:
+            tr = self._time_range(t)
+        except ReaderError as err:  # edge message unreadable: say so, keep the receive times
+            extra["time_note"] = str(err)
+            tr = None if rng is None else (rng[0] // 1000, rng[1] // 1000, "log_time", "")
+        if tr is None:
+            return None, None
+        extra["time_source"] = tr[2]
+        if tr[3]:
+            extra["time_note"] = tr[3]
+        return tr[0], tr[1]
 
     # -- payload ------------------------------------------------------------------------------
     def _iter_events(
@@ -1292,6 +1468,9 @@ class MessageRecording(Recording):
                 break
         if start_us is None and stop_us is None:
             self.trigger_counts[info.name] = dec.packets.n_triggers
+            pk = dec.packets
+            if pk.trigger_t_first is not None and pk.trigger_t_last is not None:
+                self.trigger_ranges[info.name] = (pk.trigger_t_first, pk.trigger_t_last)
         yield from ch.finish()
 
     def _seek_ns(self, t: TopicInfo, start_us: int | None) -> int | None:

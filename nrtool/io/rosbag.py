@@ -63,8 +63,80 @@ def _first_line(err: BaseException) -> str:
     return text.splitlines()[0] if text else type(err).__name__
 
 
+#: Largest ``metadata.yaml`` read: real ones are a few kB (a topic takes ~0.5 kB, a split file
+#: ~0.2 kB), so 16 MiB is thousands of topics and files; anything larger is not a bag's.
+MAX_METADATA_BYTES = 16 << 20
+
+
+def _read_metadata(meta: Path) -> str:
+    """Text of a ``metadata.yaml`` ("" when absent), refusing sizes no bag writes.
+
+    Raises:
+        ReaderError: larger than :data:`MAX_METADATA_BYTES`, or unreadable.
+    """
+    try:
+        if not meta.is_file():
+            return ""
+        size = meta.stat().st_size
+        if size > MAX_METADATA_BYTES:
+            msg = (
+                f"{meta}: {size} bytes is not a rosbag2 metadata.yaml "
+                f"(expected at most {MAX_METADATA_BYTES >> 20} MiB)"
+            )
+            raise ReaderError(msg)
+        return meta.read_text(errors="replace")
+    except OSError as err:
+        msg = f"{meta}: cannot read the bag metadata: {err}"
+        raise ReaderError(msg) from err
+
+
+def _listed_files(text: str) -> list[str]:
+    """File names a ``metadata.yaml`` lists under ``relative_file_paths`` (in order)."""
+    out: list[str] = []
+    for m in re.finditer(
+        r"^\s*-\s*['\"]?([^'\"\s]+\.(?:db3|mcap)(?:\.zstd)?)['\"]?\s*$", text, re.MULTILINE
+    ):
+        name = Path(m.group(1)).name
+        if name not in out:
+            out.append(name)
+    return out
+
+
+def bag_piece(p: Path) -> tuple[int, int, Path] | None:
+    """``(k, n, bag directory)`` when ``p`` is piece k of n of a split ROS 2 bag, else None.
+
+    A data file is a piece when the ``metadata.yaml`` beside it lists it among several files.
+    """
+    try:
+        text = _read_metadata(p.parent / "metadata.yaml")
+    except ReaderError:
+        return None
+    names = _listed_files(text)
+    if len(names) < 2 or p.name not in names:
+        return None
+    return names.index(p.name) + 1, len(names), p.parent
+
+
+def mark_piece(rec: Recording, p: Path) -> Recording:
+    """Tell (warning, metadata, every stream's extra) that ``rec`` is one piece of a bag."""
+    piece = bag_piece(p)
+    if piece is not None and isinstance(rec, MessageRecording):
+        k, n, bag = piece
+        rec.piece_note = (
+            f"piece {k} of {n} of ROS 2 bag {bag}; this reports that file only, "
+            f"inspect {bag} for the whole bag"
+        )
+        warn_reader(f"{p}: {rec.piece_note}")
+    return rec
+
+
 def open_rosbag(path: str | Path) -> Recording:
     """Open a ROS1 bag file, a ROS2 bag directory, its ``metadata.yaml`` or a bare ``.db3``.
+
+    One data file (``.db3``/``.mcap``) of a split ROS 2 bag (its ``metadata.yaml`` lists
+    several) is read on its own — its own topics, counts and times — and says which piece of
+    which bag it is (a :class:`~nrtool.io.ReaderWarning`, ``metadata["piece"]`` and
+    ``extra["bag_piece"]`` of every stream); it never stands for the whole bag.
 
     Raises:
         ReaderError: not a bag, or a bag that cannot be read at all.
@@ -86,26 +158,26 @@ def open_rosbag(path: str | Path) -> Recording:
                     raise ReaderError(msg) from None
                 return scan
         if head.startswith(SQLITE_MAGIC):
-            meta = p.parent / "metadata.yaml"
-            if meta.is_file() and p.name in meta.read_text(errors="replace"):
-                return open_rosbag(p.parent)
-            return RosbagRecording(p.parent, db3_files=[p])
+            names = _listed_files(_read_metadata(p.parent / "metadata.yaml"))
+            if names == [p.name]:
+                return open_rosbag(p.parent)  # the bag's only file: the bag is this file
+            # a piece of a split bag, or a bare .db3: this file alone
+            return mark_piece(RosbagRecording(p, db3_files=[p]), p)
         if head.startswith(MCAP_MAGIC):
             from nrtool.io.mcap import McapRecording
 
-            return McapRecording(p)
+            return McapRecording(p)  # which marks itself when it is a piece of a bag
         msg = f"{p}: not a ROS bag (expected '#ROSBAG V2.0', an SQLite .db3 or an MCAP file)"
         raise ReaderError(msg)
     if not p.is_dir():
         msg = f"{p}: no such file or directory"
         raise ReaderError(msg)
     meta = p / "metadata.yaml"
-    text = meta.read_text(errors="replace") if meta.is_file() else ""
+    text = _read_metadata(meta)
     m = re.search(r"^\s*storage_identifier:\s*['\"]?([A-Za-z0-9_]*)", text, re.MULTILINE)
     storage = m.group(1) if m else ""
     files = sorted(q for q in p.iterdir() if q.is_file() and q.name != "metadata.yaml")
-    rel = re.findall(r"^\s*-\s*(\S+\.(?:db3|mcap))\s*$", text, re.MULTILINE)
-    listed = [p / r for r in rel if (p / r).is_file()]
+    listed = [p / r for r in _listed_files(text) if (p / r).is_file()]
     mcaps = [q for q in (listed or files) if q.suffix == ".mcap"]
     dbs = [q for q in (listed or files) if q.suffix == ".db3"]
     if storage == "mcap" or (not storage and mcaps and not dbs):
@@ -217,7 +289,7 @@ class RosbagRecording(MessageRecording):
             target = self._tmp
         # ROS1 bags always store their definitions; ROS2 bags may not, so they get the built-in
         # event types — unless the bag's own definitions differ, then the bag's win.
-        is1 = self.path.is_file()
+        is1 = not db3_files and self.path.is_file()
         last: BaseException | None = None
         for store in [None] if is1 else [new_typestore(), new_typestore(builtins=False)]:
             self._reader: Any = AnyReader([target], default_typestore=store)
@@ -269,7 +341,7 @@ class RosbagRecording(MessageRecording):
                     TopicInfo(
                         topic,
                         typ,
-                        sum(int(k.msgcount) for k in conns),
+                        self._count(topic, conns),
                         "cdr" if self.is2 else "ros1",
                         fast,
                         note,
@@ -279,15 +351,59 @@ class RosbagRecording(MessageRecording):
             self._topic_list = out
         return self._topic_list
 
+    def _count(self, topic: str, conns: list[Any]) -> int:
+        """Message count of a topic: the index's, or the ``.db3`` files' when metadata lies.
+
+        ROS 2 counts come from ``metadata.yaml`` as written; a count that is not a
+        non-negative integer, or that the ``.db3`` files are too small to hold (a message row
+        takes well over 16 bytes), is recounted with SQL and a warning.
+        """
+        vals = [k.msgcount for k in conns]
+        ok = all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in vals)
+        n = sum(vals) if ok else -1
+        if not self.is2:
+            return n
+        stores = self._sqlite_storages()
+        if stores is None:
+            return n
+        size = sum(Path(st.path).stat().st_size for st in stores)
+        if ok and n * 16 <= size:
+            return n
+        real = 0
+        try:
+            for st in stores:
+                ids = [x.id for x in st.connections if x.topic == topic]
+                if ids:
+                    marks = ",".join("?" * len(ids))
+                    q = f"SELECT COUNT(*) FROM messages WHERE topic_id IN ({marks})"
+                    real += int(next(iter(st.dbconn.execute(q, ids)))[0])
+        except Exception as err:  # apsw raises its own types for a damaged file
+            msg = f"{self.path}: topic {topic}: cannot count its messages: {_first_line(err)}"
+            raise ReaderError(msg) from None
+        said = ", ".join(repr(v) for v in vals) if not ok else str(n)
+        warn_reader(
+            f"{self.path}: topic {topic}: metadata.yaml says {said} messages, "
+            f"the .db3 files hold {real}; using {real}"
+        )
+        return real
+
+    def _sqlite_storages(self) -> list[Any] | None:
+        """The sqlite3 storages (rosbags') of a ROS 2 bag (None for ROS1 or other storages)."""
+        if not self.is2 or not self._reader.readers:
+            return None
+        dr = self._reader.readers[0].storage
+        stores = getattr(dr, "storages", None)
+        if stores is None or not all(hasattr(st, "dbconn") for st in stores):
+            return None
+        return list(stores)
+
     def _raw_messages(
         self, topic: str, start_ns: int | None = None, stop_ns: int | None = None
     ) -> Iterator[tuple[bytes | memoryview, int]]:
         self._topics()
         conns = self._conns.get(topic, [])
         try:
-            for _, ts, raw in self._reader.messages(
-                connections=conns, start=start_ns, stop=stop_ns
-            ):
+            for _, ts, raw in self._messages(conns, topic, start_ns, stop_ns):
                 yield raw, int(ts)
         except ReaderError:
             raise
@@ -295,15 +411,87 @@ class RosbagRecording(MessageRecording):
             msg = f"{self.path}: topic {topic}: cannot read a message: {_first_line(err)}"
             raise ReaderError(msg) from None
 
+    def _messages(
+        self, conns: list[Any], topic: str, start_ns: int | None, stop_ns: int | None
+    ) -> Iterator[tuple[Any, int, bytes]]:
+        """Messages via rosbags; for ROS2 sqlite3 bags, from the storages by topic name.
+
+        rosbags' directory reader pairs the topics of ``metadata.yaml`` with those of the
+        ``.db3`` files by QoS profile too, and yields nothing when the two spell the profile
+        differently (rosbag2's own talker bag); the topic name and type identify it enough.
+        """
+        dr = self._reader.readers[0].storage if self.is2 and self._reader.readers else None
+        stores = getattr(dr, "storages", None)
+        if dr is None or not stores or getattr(dr.metadata, "compression_mode", None):
+            yield from self._reader.messages(connections=conns, start=start_ns, stop=stop_ns)
+            return
+        types = {c.msgtype for c in conns}
+        for st in stores:
+            sc = [x for x in st.connections if x.topic == topic and x.msgtype in types]
+            if sc:
+                yield from st.messages(sc, start_ns, stop_ns)
+
+    def _log_range(self, topic: str) -> tuple[int, int] | None:
+        """Receive-time range [ns] of a topic: ROS1 connection indexes, or SQL on the index.
+
+        ROS1: rosbags keeps every connection's sorted index (time, chunk, offset) in memory.
+        ROS2 sqlite3: ``ORDER BY timestamp LIMIT 1`` walks rosbag2's ``timestamp_idx``, so
+        neither reads payloads.
+        """
+        self._topics()
+        conns = self._conns.get(topic, [])
+        lo: int | None = None
+        hi: int | None = None
+        try:
+            if not self.is2:
+                for c in conns:
+                    idx = c.owner.indexes.get(c.id) or []
+                    if idx:
+                        a, b = int(idx[0].time), int(idx[-1].time)
+                        lo = a if lo is None else min(lo, a)
+                        hi = b if hi is None else max(hi, b)
+            else:
+                for rd in self._reader.readers:
+                    for st in getattr(rd.storage, "storages", [rd.storage]):
+                        ids = [x.id for x in st.connections if x.topic == topic]
+                        if not ids:
+                            continue
+                        marks = ",".join("?" * len(ids))
+                        q = f"SELECT timestamp FROM messages WHERE topic_id IN ({marks}) "
+                        for order in ("ASC", "DESC"):
+                            row = next(
+                                iter(
+                                    st.dbconn.execute(
+                                        q + f"ORDER BY timestamp {order} LIMIT 1", ids
+                                    )
+                                ),
+                                None,
+                            )
+                            if row is None:
+                                break
+                            v = int(row[0])
+                            if order == "ASC":
+                                lo = v if lo is None else min(lo, v)
+                            else:
+                                hi = v if hi is None else max(hi, v)
+        except Exception:  # a damaged index: no cheap range, the read will say why
+            return None
+        return None if lo is None or hi is None else (lo, hi)
+
     @property
     def metadata(self) -> dict[str, Any]:
         """Start/end time (ns) and message count of the bag."""
         r = self._reader
+        try:  # as metadata.yaml says: may be anything in a hostile file
+            count = int(r.message_count) if isinstance(r.message_count, int) else None
+        except TypeError:
+            count = None
         return {
             "start_ns": int(r.start_time),
             "end_ns": int(r.end_time),
-            "message_count": int(r.message_count),
+            "message_count": count,
             "ros2": self.is2,
+            **({"piece": self.piece_note} if self.piece_note else {}),
         }
 
     def close(self) -> None:
@@ -352,6 +540,7 @@ class Ros1ScanRecording(MessageRecording):
         self._size = self.path.stat().st_size
         self._conn: dict[int, tuple[str, str, str, str]] = {}  # id → topic, type, md5, msgdef
         self._counts: dict[str, int] = {}
+        self._ranges: dict[str, tuple[int, int]] = {}  # topic → first, last log time ns
         self._damage: str | None = None
         self._ts: Any = None
         damage = self._collect()
@@ -487,10 +676,17 @@ class Ros1ScanRecording(MessageRecording):
             return
         cid = struct.unpack("<I", hdr["conn"][:4])[0]
         sec, nsec = struct.unpack("<II", hdr["time"][:8])
+        t = sec * 1_000_000_000 + nsec
         if collect and cid in self._conn:
             topic = self._conn[cid][0]
             self._counts[topic] = self._counts.get(topic, 0) + 1
-        yield cid, sec * 1_000_000_000 + nsec, data
+            lo, hi = self._ranges.get(topic, (t, t))
+            self._ranges[topic] = (min(lo, t), max(hi, t))
+        yield cid, t, data
+
+    def _log_range(self, topic: str) -> tuple[int, int] | None:
+        """Receive-time range [ns] of a topic, gathered by the opening scan."""
+        return self._ranges.get(topic)
 
     def _typestore(self) -> Any:
         if self._ts is None:

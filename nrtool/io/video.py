@@ -18,6 +18,12 @@ channels); all must have the same size. Timestamps come from the first timestamp
 Blank lines, ``#`` comments and a non-numeric header line are skipped. Without a file (or with
 ``fps=``), timestamps are ``k / fps`` (default 30 fps). Seconds are rounded to int64 µs.
 
+**esim / rpg_vid2e sequence.** A folder with no images of its own that holds ``images/`` (or
+``imgs/``, rpg_vid2e's name) next to ``timestamps.txt`` (one time in seconds per frame, as
+vid2e's upsampler writes it) opens from that root; the images are read from the sub-folder. A
+vid2e input sequence has ``fps.txt`` (one number, frames per second) instead, which then
+gives ``k / fps``.
+
 ``frames(start_us=, stop_us=)`` keeps frames with ``start_us <= t < stop_us`` (absolute µs, as
 every reader) and yields chunks of at most ``chunk_size`` frames; decoding is lazy.
 """
@@ -36,6 +42,7 @@ from nrtool.core.frames import FrameStream
 from nrtool.core.geometry import SensorGeometry
 from nrtool.errors import ReaderError
 from nrtool.io.base import Recording, StreamInfo, window_slice
+from nrtool.io.detect import esim_images_dir
 
 __all__ = [
     "IMAGE_SUFFIXES",
@@ -250,12 +257,22 @@ class ImageFolderRecording(Recording):
         if fps is not None and fps <= 0:
             msg = f"{self.path}: fps must be > 0, got {fps}"
             raise ReaderError(msg)
-        self.fps = fps
         self.timestamps_file: Path | None = None
-        files = sorted(
-            (p for p in self.path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file()),
-            key=lambda p: natural_key(p.name),
-        )
+        #: the folder the images are read from (``images/`` or ``imgs/`` of an esim root)
+        self.images_dir = self.path
+        files = self._list(self.path)
+        if not files:
+            sub = esim_images_dir(self.path)
+            if sub is not None:
+                self.images_dir = sub
+                files = self._list(sub)
+                if (
+                    fps is None
+                    and timestamps is None
+                    and not (self.path / "timestamps.txt").is_file()
+                ):
+                    fps = self._read_fps(self.path / "fps.txt")
+        self.fps = fps
         ts_file = Path(timestamps) if timestamps is not None else self._find_timestamps()
         times: list[float] | None = None
         if ts_file is not None and fps is None:
@@ -267,7 +284,10 @@ class ImageFolderRecording(Recording):
                 msg = f"{ts_file}: {len(times)} timestamps for {len(files)} images in {self.path}"
                 raise ReaderError(msg)
         if not files:
-            msg = f"{self.path}: no image files ({', '.join(sorted(IMAGE_SUFFIXES))})"
+            msg = (
+                f"{self.path}: no image files ({', '.join(sorted(IMAGE_SUFFIXES))}), nor an "
+                "esim/vid2e images/ (or imgs/) folder beside timestamps.txt"
+            )
             raise ReaderError(msg)
         self.files = files
         if times is None:
@@ -282,21 +302,42 @@ class ImageFolderRecording(Recording):
         first = self._read(files[0])
         self.height, self.width = int(first.shape[0]), int(first.shape[1])
 
+    @staticmethod
+    def _list(folder: Path) -> list[Path]:
+        return sorted(
+            (p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file()),
+            key=lambda p: natural_key(p.name),
+        )
+
+    @staticmethod
+    def _read_fps(path: Path) -> float:
+        """vid2e's ``fps.txt``: one positive number."""
+        text = path.read_text().strip()
+        try:
+            fps = float(text.split()[0])
+        except (ValueError, IndexError):
+            fps = 0.0
+        if not fps > 0:
+            msg = f"{path}: expected one positive frame rate (frames per second), got {text[:40]!r}"
+            raise ReaderError(msg)
+        return fps
+
     def _find_timestamps(self) -> Path | None:
+        # inside the image folder first, then beside it (ECD images.txt, esim timestamps.txt)
         for name in TIMESTAMP_FILES:
-            if (self.path / name).is_file():
-                return self.path / name
+            if (self.images_dir / name).is_file():
+                return self.images_dir / name
         for name in ("images.txt", "timestamps.txt"):
-            if (self.path.parent / name).is_file():
-                return self.path.parent / name
+            if (self.images_dir.parent / name).is_file():
+                return self.images_dir.parent / name
         return None
 
     def _resolve(self, ts_file: Path, name: str) -> Path:
-        for base in (ts_file.parent, self.path):
+        for base in (ts_file.parent, self.images_dir):
             p = base / name
             if p.is_file():
                 return p
-        p = self.path / Path(name).name
+        p = self.images_dir / Path(name).name
         if p.is_file():
             return p
         msg = f"{ts_file}: listed image {name!r} not found"

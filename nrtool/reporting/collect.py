@@ -20,6 +20,15 @@ Columns (:func:`collect_runs`):
 * times — ``wall_s`` and, per stage of ``compute_times``, ``time.<stage>.mean_s``,
   ``time.<stage>.total_s``, ``time.<stage>.calls`` and ``time.<stage>.share``.
 
+Damaged runs: a run whose ``metrics.json`` or ``manifest.json`` is not valid JSON, not an
+object, or holds a section of the wrong type (``metrics``, ``compute_times``, ``params``,
+``seeds`` not objects) is skipped with a :class:`~nrtool.io._chunks.ReaderWarning` naming the
+file, so one broken run of a sweep does not hide the others; a metric that is a number in other
+runs but not in this one becomes NaN, with a warning naming the file and the key. Missing keys
+are empty cells. :func:`collect_runs` raises :class:`~nrtool.errors.ReaderError` only when no
+valid run remains (the message counts the skipped ones). :func:`load_run` itself raises the
+``ReaderError`` of its run.
+
 Only reading: nothing is written. pandas is imported at module level here (the reporting layer
 owns it; ``design.md`` §2.3).
 """
@@ -27,6 +36,8 @@ owns it; ``design.md`` §2.3).
 from __future__ import annotations
 
 import json
+import math
+import warnings
 from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
@@ -34,27 +45,63 @@ from typing import Any
 import pandas as pd
 
 from nrtool.errors import ReaderError
+from nrtool.io._chunks import ReaderWarning
 
 __all__ = ["IDENTITY_COLUMNS", "collect_runs", "find_run_dirs", "load_run", "swept_keys"]
 
 MANIFEST = "manifest.json"
 METRICS = "metrics.json"
 IDENTITY_COLUMNS = ("recipe", "recipe_hash", "run_id", "label", "kind", "status", "run_dir")
+#: larger metrics/manifest files are refused unread (nrtool writes a few kB)
+MAX_JSON_BYTES = 64 * 1024**2
+
+
+def _warn(message: str) -> None:
+    warnings.warn(message, ReaderWarning, stacklevel=3)
 
 
 def _read_json(path: Path) -> Any:
     try:
-        return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as err:
+        size = path.stat().st_size
+        if size > MAX_JSON_BYTES:
+            msg = f"{path}: {size} bytes, more than {MAX_JSON_BYTES} for a run's JSON file"
+            raise ReaderError(msg)
+        return json.loads(path.read_bytes())
+    except (OSError, ValueError, RecursionError) as err:  # ValueError: JSON and UTF-8 errors
         msg = f"{path}: cannot read JSON: {err}"
         raise ReaderError(msg) from err
+
+
+def _read_object(path: Path) -> dict[str, Any]:
+    data = _read_json(path)
+    if not isinstance(data, dict):
+        msg = f"{path}: expected a JSON object, got {type(data).__name__}"
+        raise ReaderError(msg)
+    return data
+
+
+def _section(path: Path, doc: Mapping[str, Any], key: str) -> Mapping[str, Any]:
+    """``doc[key]`` as a mapping ({} when absent or null); another type is a ReaderError."""
+    v = doc.get(key)
+    if v is None:
+        return {}
+    if not isinstance(v, Mapping):
+        msg = f"{path}: {key!r} must be a JSON object, got {type(v).__name__}"
+        raise ReaderError(msg)
+    return v
 
 
 def _scope(directory: Path) -> str | None:
     m = directory / MANIFEST
     if not m.is_file():
         return None
-    data = _read_json(m)
+    try:
+        data = _read_json(m)
+    except ReaderError as err:
+        # a damaged run manifest beside metrics.json is reported when that run is loaded
+        if not (directory / METRICS).is_file():
+            _warn(f"{err}; folder skipped unless it holds runs")
+        return None
     if not isinstance(data, dict) or data.get("format") != "nrtool-run-manifest":
         return None
     return str(data.get("scope"))
@@ -98,17 +145,23 @@ def load_run(run_dir: Path) -> dict[str, Any]:
     Unfinished runs (no ``metrics.json``) give a row with their status and no metrics.
 
     Raises:
-        ReaderError: unreadable JSON.
+        ReaderError: unreadable JSON, or a file or section of the wrong type (names the file).
     """
+    return _load_run(run_dir)[0]
+
+
+def _load_run(run_dir: Path) -> tuple[dict[str, Any], list[str]]:
+    """The row and the names of its metric columns."""
     row: dict[str, Any] = {"run_dir": str(run_dir)}
-    man: Mapping[str, Any] = {}
-    if (run_dir / MANIFEST).is_file():
-        man = _read_json(run_dir / MANIFEST)
-    doc: Mapping[str, Any] = {}
-    finished = (run_dir / METRICS).is_file()
-    if finished:
-        doc = _read_json(run_dir / METRICS)
-    params = man.get("params", {}) if man else {}
+    mpath, dpath = run_dir / MANIFEST, run_dir / METRICS
+    man: Mapping[str, Any] = _read_object(mpath) if mpath.is_file() else {}
+    finished = dpath.is_file()
+    doc: Mapping[str, Any] = _read_object(dpath) if finished else {}
+    params = _section(mpath, man, "params")
+    seeds = _section(mpath, man, "seeds")
+    metrics = _section(dpath, doc, "metrics")
+    compute = _section(dpath, doc, "compute_times")
+    parts = {part: _section(mpath, params, part) for part in ("options", "values", "axes")}
     row["recipe"] = man.get("recipe_name") if man else None
     row["recipe_hash"] = man.get("recipe_hash") if man else None
     row["run_id"] = man.get("run_id") if man else run_dir.name
@@ -116,20 +169,13 @@ def load_run(run_dir: Path) -> dict[str, Any]:
     kind = man.get("kind") if man else None
     if kind is None:
         kind = doc.get("kind", "trials" if "scenario" in doc else "unknown")
-    row["kind"] = kind
+    row["kind"] = kind if isinstance(kind, str) else str(kind)
     row["status"] = "finished" if finished else str(man.get("status", "missing"))
-    seeds = man.get("seeds", {}) if man else {}
     row["seed"] = seeds.get("seed", doc.get("seed"))
     if "weight_seed" in seeds or "weight_seed" in doc:
         row["weight_seed"] = seeds.get("weight_seed", doc.get("weight_seed"))
-    for part in ("options", "values", "axes"):
-        row.update(
-            {
-                k: v
-                for k, v in dict(params.get(part, {})).items()
-                if _scalar(v) and k != "trial_seed"
-            }
-        )
+    for part in parts.values():
+        row.update({k: v for k, v in part.items() if _scalar(v) and k != "trial_seed"})
     if kind == "trials" and doc:
         sc = doc.get("scenario", {})
         if isinstance(sc, Mapping):
@@ -137,19 +183,22 @@ def load_run(run_dir: Path) -> dict[str, Any]:
             row["task"] = sc.get("task")
         row.setdefault("feedback", doc.get("feedback"))
         fc = doc.get("feedback_config")
-        if isinstance(fc, Mapping) and "weight_seed" not in row:
-            row["weight_seed"] = fc.get("snn", {}).get("weight_seed")
-    for k, v in dict(doc.get("metrics", {})).items():
+        snn = fc.get("snn") if isinstance(fc, Mapping) else None
+        if isinstance(snn, Mapping) and "weight_seed" not in row:
+            row["weight_seed"] = snn.get("weight_seed")
+    metric_keys = []
+    for k, v in metrics.items():
         if _scalar(v):
             row[k] = int(v) if isinstance(v, bool) else v
+            metric_keys.append(k)
     if doc:
-        row["wall_s"] = doc.get("wall_s")
-    for stage, t in dict(doc.get("compute_times", {})).items():
+        row["wall_s"] = doc.get("wall_s") if _scalar(doc.get("wall_s")) else None
+    for stage, t in compute.items():
         if isinstance(t, Mapping):
             for field in ("mean_s", "total_s", "calls", "share"):
-                if field in t:
+                if field in t and _scalar(t[field]):
                     row[f"time.{stage}.{field}"] = t[field]
-    return row
+    return row, metric_keys
 
 
 def swept_keys(df: pd.DataFrame) -> list[str]:
@@ -186,22 +235,45 @@ def collect_runs(paths: Iterable[str | Path], *, finished_only: bool = True) -> 
     dirs = find_run_dirs(paths)
     rows = []
     metric_cols: dict[str, None] = {}
+    damaged: list[ReaderError] = []
     for d in dirs:
-        row = load_run(d)
+        try:
+            row, keys = _load_run(d)
+        except ReaderError as err:
+            _warn(f"{err}; run skipped")
+            damaged.append(err)
+            continue
         if finished_only and row["status"] != "finished":
             continue
         rows.append(row)
-        if (d / METRICS).is_file():
-            doc = _read_json(d / METRICS)
-            for k, v in dict(doc.get("metrics", {})).items():
-                if _scalar(v):
-                    metric_cols[k] = None
+        metric_cols.update(dict.fromkeys(keys))
     if not rows:
         where = ", ".join(str(p) for p in paths)
-        msg = f"{where}: no finished runs found (no metrics.json)"
+        if damaged:  # the first cause, so the one line says what to repair
+            msg = f"no valid run left ({len(damaged)} damaged, skipped): {damaged[0]}"
+        else:
+            msg = f"{where}: no finished runs found (no metrics.json)"
         raise ReaderError(msg)
+    _numeric_or_nan(rows, metric_cols)
     df = pd.DataFrame(rows)
     first = [c for c in IDENTITY_COLUMNS if c in df.columns]
     df = df[first + [c for c in df.columns if c not in first]]
     df.attrs["metric_columns"] = list(metric_cols)
     return df
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def _numeric_or_nan(rows: list[dict[str, Any]], columns: Iterable[str]) -> None:
+    """A metric that is a number in some runs and not in others: NaN there, with a warning."""
+    for c in columns:
+        vals = [r[c] for r in rows if r.get(c) is not None]
+        if not any(_is_number(v) for v in vals) or all(_is_number(v) for v in vals):
+            continue
+        for r in rows:
+            v = r.get(c)
+            if v is not None and not _is_number(v):
+                _warn(f"{Path(r['run_dir']) / METRICS}: metric {c!r} is {v!r}, not a number; NaN")
+                r[c] = math.nan

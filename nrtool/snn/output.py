@@ -19,7 +19,9 @@ Layout (``format = "nrtool-snn"``, ``format_version = 1``)::
     root attributes: format, format_version, producer, source, backend, device, seed,
         weight_seed, layer_names (JSON), config_json (the full snn + decode config).
 
-Written to a temporary name in the destination folder and renamed when complete.
+Written to a temporary name in the destination folder and renamed when complete; the large
+datasets are gzip-compressed by default (``blosc-lz4`` or ``none`` on
+request).
 """
 
 from __future__ import annotations
@@ -37,29 +39,52 @@ from numpy.typing import NDArray
 
 from nrtool.errors import ReaderError, WriterError
 
-__all__ = ["FORMAT_NAME", "FORMAT_VERSION", "read_snn_h5", "write_snn_h5"]
+__all__ = ["COMPRESSIONS", "FORMAT_NAME", "FORMAT_VERSION", "read_snn_h5", "write_snn_h5"]
 
 FORMAT_NAME = "nrtool-snn"
 FORMAT_VERSION = 1
+COMPRESSIONS = ("gzip", "blosc-lz4", "none")
+
+
+def _filters(compression: str | None) -> dict[str, Any]:
+    """h5py ``create_dataset`` keywords for the large (≥ 3-D) datasets."""
+    if compression in (None, "none"):
+        return {}
+    if compression == "gzip":
+        return {"compression": "gzip", "shuffle": True}
+    if compression == "blosc-lz4":
+        import hdf5plugin
+
+        return dict(hdf5plugin.Blosc(cname="lz4", clevel=5, shuffle=hdf5plugin.Blosc.SHUFFLE))
+    msg = f"compression must be one of {', '.join(COMPRESSIONS)}, got {compression!r}"
+    raise WriterError(msg)
 
 
 def write_snn_h5(
-    path: str | Path, steps: Mapping[str, NDArray[Any]], attrs: Mapping[str, Any]
+    path: str | Path,
+    steps: Mapping[str, NDArray[Any]],
+    attrs: Mapping[str, Any],
+    *,
+    compression: str | None = "gzip",
 ) -> Path:
     """Write the per-step datasets and attributes atomically.
 
     Args:
-        path: destination file.
+        path: destination file (replaced only once the new one is complete).
         steps: name → array with the presentation index first.
         attrs: root attributes (str, numbers; dicts and lists are stored as JSON).
+        compression: filter of the large (≥ 3-D) datasets: ``"gzip"`` (default: any HDF5
+            reader), ``"blosc-lz4"`` (needs hdf5plugin to read) or ``"none"``.
 
     Raises:
-        WriterError: the file cannot be written.
+        WriterError: the file cannot be written, or an unknown compression.
     """
     from nrtool import __version__
 
     dest = Path(path)
+    filters = _filters(compression)
     tmp = dest.with_name(f".{dest.name}.tmp-{os.getpid()}")
+    done = False
     try:
         dest.parent.mkdir(parents=True, exist_ok=True)
         with h5py.File(tmp, "w") as f:
@@ -72,12 +97,16 @@ def write_snn_h5(
             for name, arr in steps.items():
                 a = np.asarray(arr)
                 big = a.ndim >= 3 and a.size > 4096
-                g.create_dataset(name, data=a, compression="gzip" if big else None, shuffle=big)
+                g.create_dataset(name, data=a, **(filters if big else {}))
         tmp.replace(dest)
+        done = True
     except OSError as err:
-        tmp.unlink(missing_ok=True)
         msg = f"{dest}: cannot write ({err})"
         raise WriterError(msg) from err
+    finally:
+        # Any failure (TypeError from an attribute, KeyboardInterrupt, …) removes the partial.
+        if not done:
+            tmp.unlink(missing_ok=True)
     return dest
 
 
@@ -90,6 +119,8 @@ def read_snn_h5(path: str | Path) -> tuple[dict[str, NDArray[Any]], dict[str, An
     Raises:
         ReaderError: not such a file.
     """
+    import hdf5plugin  # noqa: F401 - registers the Blosc filter for blosc-lz4 files
+
     p = Path(path)
     try:
         with h5py.File(p, "r") as f:

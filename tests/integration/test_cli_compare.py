@@ -119,8 +119,6 @@ def test_same_seed_same_summary(
         (["--set", "theta=3"], "METHOD.KEY"),
         (["--set", "m2.theta=3", "--methods", "m1"], "m2"),
         (["--set", "m1.thetta=3", "--methods", "m1"], "thetta"),
-        (["--size", "64by48"], "--size"),
-        (["--pool", "0"], "--pool"),
         (["--start", "1", "--stop", "0.5"], "--stop"),
         (["--reference", "missing.h5"], "missing.h5"),
     ],
@@ -140,6 +138,31 @@ def test_bad_options_exit_1_one_line(
     assert err.startswith("error:")
     assert len(err.strip().splitlines()) == 1
     assert not (out / "summary.json").exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--size", "64by48"], "--size"),
+        (["--pool", "0"], "--pool"),
+        (["--tolerance", "nan"], "--tolerance"),
+        (["--target-rate", "-5"], "--target-rate"),
+    ],
+)
+def test_bad_option_values_exit_2_one_line(
+    clip: tuple[Path, Path],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    args: list[str],
+    message: str,
+) -> None:
+    video, _ = clip
+    out = tmp_path / "x"
+    code, _, err = run(["compare-methods", str(video), "-o", str(out), *args], capsys)
+    assert code == 2, err
+    assert err.startswith(f"error: {message}")
+    assert len(err.strip().splitlines()) == 1
+    assert not out.exists()
 
 
 def test_usage_errors_exit_2_and_help(

@@ -219,21 +219,27 @@ def test_unknown_method_lists_methods_and_closest(
 
 
 @pytest.mark.parametrize(
-    ("args", "message"),
+    ("args", "message", "want"),
     [
-        (["--method", "m5", "--theta", "3"], "theta >= 4"),
-        (["--size", "160by120"], "--size"),
-        (["--set", "thetta=3"], "thetta"),
-        (["--erosion", "-1"], "erosion"),
-        (["--start", "2", "--stop", "1"], "--stop"),
-        (["--resize", "cubic"], "--resize"),
+        (["--method", "m5", "--theta", "3"], "theta >= 4", 1),
+        (["--size", "160by120"], "--size", 2),  # values checked at the edge: usage errors
+        (["--set", "thetta=3"], "thetta", 1),
+        (["--erosion", "-1"], "--erosion", 2),
+        (["--start", "2", "--stop", "1"], "--stop", 1),
+        (["--resize", "cubic"], "--resize", 1),
     ],
 )
 def test_bad_options_exit_1_one_line(
-    clip: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], message: str
+    clip: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    args: list[str],
+    message: str,
+    want: int,
 ) -> None:
     code, _, err = run(["emulate", str(clip), "-o", str(tmp_path / "x.h5"), *args], capsys)
-    assert code == 1
+    assert code == want
+    assert len(err.strip().splitlines()) == 1
     assert message in err
     assert err.startswith("error:")
     assert not (tmp_path / "x.h5").exists()

@@ -194,8 +194,6 @@ REAL = [
 @pytest.mark.parametrize("rel", REAL)
 def test_inspect_and_convert_every_real_file(realdata, tmp_path, rel, cli):
     path = realdata.path(rel)
-    if rel.startswith("video/"):
-        pytest.importorskip("nrtool.io.video")
     code, out, err = cli("inspect", str(path), "--json")
     assert code == 0, err
     streams = json.loads(out)["streams"]

@@ -59,7 +59,7 @@ def test_errors_exit_1_with_one_line(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert cli(["run", str(REPO / "recipes" / "quickstart.toml"), "--set", "feedback=snnn",
                 "--dry-run"]) == 1  # fmt: skip
     assert "snnn" in capsys.readouterr().err
-    assert cli(["run", str(REPO / "recipes" / "sweep_theta.toml"), "--jobs", "0"]) == 1
+    assert cli(["run", str(REPO / "recipes" / "sweep_theta.toml"), "--jobs", "0"]) == 2
     assert "--jobs 0" in capsys.readouterr().err
 
 

@@ -100,8 +100,13 @@ def test_replay_trial_snn_recording_and_from_recording(tmp_path, monkeypatch, cl
     code, _, err = cli(args)
     assert code == 1
     assert "--force" in err
-    code, _, err = cli([*args, "--force"])
+    code, _, err = cli([*args, "--force", "--compression", "gzip"])
     assert code == 0, err
+    import h5py
+
+    with h5py.File(out_dir / "recording.h5") as f:  # gzip: readable without hdf5plugin
+        assert f["events/t"].compression == "gzip"
+        assert f["frames/data"].compression == "gzip"
     # the recording is read back by inspect and snn
     code, out, err = cli(["inspect", str(out_dir / "recording.h5")])
     assert code == 0, err

@@ -61,7 +61,15 @@ def test_snn_feedback_pushes_away_from_the_obstacle_and_collides_less():
 def test_the_bundled_trial_replays_to_its_metrics(tmp_path):
     doc = json.loads((DATASET / "metrics.json").read_text())
     rep = replay_recording(DATASET / "trajectory.h5", tmp_path / "rep", plot=False)
-    assert rep["metrics"] == doc["metrics"]
+    # The bundled metrics were computed on another machine: floats agree to rounding, not bit
+    # for bit (a different CPU or libm moves the last digit); integers and strings exactly.
+    assert set(rep["metrics"]) == set(doc["metrics"])
+    for key, want in doc["metrics"].items():
+        got = rep["metrics"][key]
+        if isinstance(want, float):
+            assert got == pytest.approx(want, rel=1e-9, abs=1e-12), key
+        else:
+            assert got == want, key
 
 
 @pytest.mark.slow

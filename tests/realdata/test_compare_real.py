@@ -59,10 +59,6 @@ def test_davis_aedat4_end_to_end(
     realdata: Any, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     src = realdata.path("aedat4/davis.aedat4")
-    from nrtool.io import READERS
-
-    if "aedat4" not in READERS.names():
-        pytest.skip("the AEDAT 4 reader is not registered")
     out = tmp_path / "davis"
     with pytest.raises(SystemExit) as exc:
         main(["compare-methods", str(src), "-o", str(out), "--calibrate", "rate", "--json"])

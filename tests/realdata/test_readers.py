@@ -75,6 +75,36 @@ def test_events_match_ground_truth(realdata, key):
     assert int(ev.y.max()) < ev.sensor.height
 
 
+def test_moving_dark_box_polarity_is_physical(realdata):
+    # MovingDarkBox is a dark box moving over a bright background: OFF events lead (they sit
+    # ahead of the ON events in the direction of motion). Per 50 ms window with >= 100 ON and
+    # >= 100 OFF events, the motion is the shift of the event centroid between the
+    # neighbouring windows. Measured: 90 % of 323 such windows agree (10 % with the polarity
+    # swapped).
+    with open_recording(realdata.path("aedat2/MovingDarkBox.aedat")) as rec:
+        ev = rec.read_events()
+    win = 50_000
+    seg = (ev.t - ev.t[0]) // win
+    n_win = int(seg[-1]) + 1
+    x, y, on = ev.x.astype(np.float64), ev.y.astype(np.float64), ev.p == 1
+
+    def centroid(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        c = np.bincount(seg[mask], minlength=n_win).astype(np.float64)
+        cx = np.bincount(seg[mask], x[mask], minlength=n_win) / np.maximum(c, 1)
+        cy = np.bincount(seg[mask], y[mask], minlength=n_win) / np.maximum(c, 1)
+        return c, cx, cy
+
+    n_on, on_x, on_y = centroid(on)
+    n_off, off_x, off_y = centroid(~on)
+    _, all_x, all_y = centroid(np.ones(len(ev), bool))
+    vx, vy = all_x[2:] - all_x[:-2], all_y[2:] - all_y[:-2]  # motion around window k
+    good = (n_on >= 100) & (n_off >= 100)
+    ok = good[1:-1] & good[2:] & good[:-2] & (np.hypot(vx, vy) > 1)
+    lead = (off_x - on_x)[1:-1] * vx + (off_y - on_y)[1:-1] * vy
+    assert int(ok.sum()) > 200
+    assert float((lead[ok] > 0).mean()) > 0.8
+
+
 def test_aedat2_header_only_file(realdata):
     key = "aedat2/sample_aedat_header.aedat"
     gt = realdata.gt(key)["consensus"]
@@ -157,7 +187,8 @@ def test_aedat4_frames_imu_triggers(realdata):
 
 
 def test_aedat4_matches_dv_processing(realdata):
-    dv = pytest.importorskip("dv_processing")
+    import dv_processing as dv  # a required dependency: a failed import fails the test
+
     path = realdata.path("aedat4/sample.aedat4")
     r = dv.io.MonoCameraRecording(str(path))
     parts = []
@@ -221,7 +252,6 @@ def test_mvsec_excerpt_frames(realdata, key):
 
 @pytest.mark.parametrize("key", ["video/bikes.mp4", "video/carphone_pristine.mp4"])
 def test_video_through_open_recording(realdata, key):
-    pytest.importorskip("nrtool.io.video")
     gt = realdata.gt(key)["consensus"]
     with open_recording(realdata.path(key)) as rec:
         info = rec.streams_of("frames")[0]

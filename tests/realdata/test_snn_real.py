@@ -1,7 +1,7 @@
 """``nrtool snn`` on the real recordings of ../shared/realdata (DAVIS346, Prophesee).
 
-Each case reads the recording through ``open_recording``; a format whose reader is not
-registered (or not able to open the file) yet skips with the reason instead of failing.
+Each case reads the recording through ``open_recording``; a reader that cannot open the file or
+exposes no event stream fails the test (every format here is supported).
 """
 
 from __future__ import annotations
@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 
 from nrtool.cli.snn import run_snn
-from nrtool.errors import ReaderError, UnknownPluginError
 from nrtool.snn.output import read_snn_h5
 
 pytestmark = pytest.mark.realdata
@@ -31,15 +30,11 @@ CASES = [
 ]
 
 
-def _open_or_skip(path: Path) -> None:
+def _open_with_events(path: Path) -> None:
     from nrtool.io import open_recording
 
-    try:
-        with open_recording(path) as rec:
-            if not rec.streams_of("events"):
-                pytest.skip(f"{path}: its reader exposes no event stream yet")
-    except (UnknownPluginError, ReaderError) as err:
-        pytest.skip(f"{path}: no reader for this format yet ({err})")
+    with open_recording(path) as rec:
+        assert rec.streams_of("events"), f"{path}: its reader exposes no event stream"
 
 
 @pytest.mark.parametrize(("rel", "key", "hw", "window"), CASES, ids=[c[0] for c in CASES])
@@ -47,7 +42,7 @@ def test_snn_on_real_recordings(
     realdata: Any, tmp_path: Path, rel: str, key: str, hw: tuple[int, int], window: str
 ) -> None:
     path = realdata.path(rel)
-    _open_or_skip(path)
+    _open_with_events(path)
     truth = realdata.gt(key)["consensus"]
     out = tmp_path / "snn.h5"
     summary = run_snn(path, out, window=window, seed=0, progress=False)
@@ -69,7 +64,7 @@ def test_snn_on_real_recordings(
 
 def test_davis_frames_mode_uses_the_aps_frame_clock(realdata: Any, tmp_path: Path) -> None:
     path = realdata.path("aedat4/davis.aedat4")
-    _open_or_skip(path)
+    _open_with_events(path)
     run_snn(path, tmp_path / "f.h5", frames=True, seed=0, progress=False)
     steps, attrs = read_snn_h5(tmp_path / "f.h5")
     # 3 APS frames 40 ms apart; events before the first frame go to the first image.

@@ -182,7 +182,9 @@ def test_aedat2_window(tmp_path, rng):
 
 def test_aedat1_dvs128(tmp_path, rng):
     ev = _events(rng, SensorGeometry(128, 128), 500)
-    addr = ((127 - ev.y.astype(np.int64)) << 8) | ((127 - ev.x.astype(np.int64)) << 1) | ev.p
+    # DVS128 raw polarity bit: 0 = ON, 1 = OFF (jAER inverts it, formats.md §2)
+    raw_p = 1 - ev.p.astype(np.int64)
+    addr = ((127 - ev.y.astype(np.int64)) << 8) | ((127 - ev.x.astype(np.int64)) << 1) | raw_p
     rec = np.empty(len(ev), [("a", ">u2"), ("t", ">u4")])
     rec["a"], rec["t"] = addr, ev.t
     path = tmp_path / "old.dat"
@@ -190,6 +192,76 @@ def test_aedat1_dvs128(tmp_path, rng):
     with open_recording(path) as r:
         assert r.metadata["version"] == "1.0"
         assert r.read_events().equals(ev)
+
+
+def _dvs128_dark_box_file(path, *, box_w=12, rows=(40, 70), x_from=10, x_to=100, dt_us=1000):
+    """A DVS128 AEDAT 2 file of a dark box moving right over a bright background.
+
+    Built the way the sensor emits it, independent of nrtool's writer: the scene is rendered
+    frame by frame, each pixel whose log intensity drops fires an OFF event (raw bit 1) and
+    each one whose log intensity rises fires an ON event (raw bit 0) — jAER's DVS128 raw
+    polarity (formats.md §2). Addresses are ``y_raw << 8 | x_raw << 1 | bit`` with the
+    lower-left origin and jAER's mirrored x (x_raw = 127 - x, y_raw = 127 - y). The header is
+    MovingDarkBox's 5 lines (no AEChip line).
+
+    Returns:
+        (box left edge per step, int64 (k,); time per step µs, int64 (k,)).
+    """
+    bright, dark = 200.0, 20.0
+    xs = np.arange(x_from, x_to + 1)
+    ts = 1_000_000 + dt_us * np.arange(len(xs), dtype=np.int64)
+
+    def scene(x0: int) -> np.ndarray:
+        img = np.full((128, 128), bright)
+        img[rows[0] : rows[1], x0 : x0 + box_w] = dark
+        return np.log(img)
+
+    addr, t = [], []
+    prev = scene(int(xs[0]))
+    for x0, tk in zip(xs[1:], ts[1:], strict=True):
+        cur = scene(int(x0))
+        d = cur - prev
+        yy, xx = np.nonzero(np.abs(d) > 0.15)
+        raw_bit = (d[yy, xx] < 0).astype(np.int64)  # darker -> OFF -> raw 1
+        addr.append(((127 - yy) << 8) | ((127 - xx) << 1) | raw_bit)
+        t.append(np.full(len(yy), tk, np.int64))
+        prev = cur
+    rec = np.empty(sum(map(len, addr)), [("a", ">u4"), ("t", ">u4")])
+    rec["a"], rec["t"] = np.concatenate(addr), np.concatenate(t)
+    header = (
+        b"#!AER-DAT2.0\r\n"
+        b"# This is a raw AE data file - do not edit\r\n"
+        b"# Data format is int32 address, int32 timestamp (8 bytes total), repeated for each "
+        b"event\r\n"
+        b"# Timestamps tick is 1 us\r\n"
+        b"# created Fri Aug 03 16:29:47 CEST 2012\r\n"
+    )
+    path.write_bytes(header + rec.tobytes())
+    return xs, ts
+
+
+def test_dvs128_polarity_is_physical(tmp_path):
+    # A dark object moving over a bright background: OFF at its leading edge, ON at its
+    # trailing edge (jAER's DVS128 raw bit 0 = ON, 1 = OFF).
+    path = tmp_path / "DarkBox.aedat"
+    box_w = 12
+    xs, ts = _dvs128_dark_box_file(path, box_w=box_w)
+    with open_recording(path) as rec:
+        assert rec.layout == "dvs128"
+        ev = rec.read_events()
+        info = rec.streams_of("events")[0]
+    assert ev.sensor == SensorGeometry(128, 128)
+    step = np.searchsorted(ts, ev.t)  # the box moved from xs[step-1] to xs[step]
+    assert np.array_equal(ts[step], ev.t)
+    off, on = ev.p == 0, ev.p == 1
+    # the box moves right (+x in top-left image coordinates): its leading edge is its right side
+    lead = xs[step] + box_w - 1  # the column that just turned dark
+    trail = xs[step] - 1  # the column that just turned bright again
+    assert np.array_equal(ev.x[off], lead[off])
+    assert np.array_equal(ev.x[on], trail[on])
+    assert int(off.sum()) == int(on.sum()) == 30 * (len(xs) - 1)
+    assert (info.n_on, info.n_off) == (int(on.sum()), int(off.sum()))
+    assert float(ev.x[off].mean()) > float(ev.x[on].mean())
 
 
 def test_aedat2_not_a_file_of_this_version(tmp_path):
@@ -298,7 +370,8 @@ def test_aedat3_corrupt_header(tmp_path):
 
 # ------------------------------------------------------------------ AEDAT 4
 def _dv_write(path, n_packets=5, per=2000, compression="LZ4", frames=True):
-    dv = pytest.importorskip("dv_processing")
+    import dv_processing as dv  # a required dependency: a failed import fails the test
+
     cfg = dv.io.MonoCameraWriter.Config("refcam")
     cfg.addEventStream((346, 260))
     if frames:
@@ -322,7 +395,8 @@ def _dv_write(path, n_packets=5, per=2000, compression="LZ4", frames=True):
 
 @pytest.mark.parametrize("compression", ["NONE", "LZ4", "ZSTD"])
 def test_aedat4_reads_dv_processing_files(tmp_path, compression):
-    dv = pytest.importorskip("dv_processing")
+    import dv_processing as dv  # a required dependency: a failed import fails the test
+
     path = tmp_path / "ref.aedat4"
     imgs = _dv_write(path, compression=compression)
     r = dv.io.MonoCameraRecording(str(path))
@@ -344,7 +418,8 @@ def test_aedat4_reads_dv_processing_files(tmp_path, compression):
 
 @pytest.mark.parametrize("compression", ["lz4", "zstd", "none"])
 def test_aedat4_writer_read_back_by_dv_processing(tmp_path, rng, compression):
-    dv = pytest.importorskip("dv_processing")
+    import dv_processing as dv  # a required dependency: a failed import fails the test
+
     ev = _events(rng, D346, 30_000, t0=1_600_000_000_000_000)
     fr = FrameStream(
         rng.integers(0, 255, (2, 260, 346, 3), dtype=np.uint8),
@@ -401,7 +476,8 @@ def test_aedat4_without_data_table(tmp_path, rng):
         info = rec.streams_of("events")[0]
         assert (info.count, info.t_start_us, info.t_end_us) == (len(ev), ev.t_start_us, ev.t_end_us)
         assert rec.read_events().equals(ev)
-    dv = pytest.importorskip("dv_processing")
+    import dv_processing as dv  # a required dependency: a failed import fails the test
+
     r = dv.io.MonoCameraRecording(str(notab))
     n = 0
     while (b := r.getNextEventBatch()) is not None:
@@ -459,7 +535,8 @@ def test_aedat4_errors_are_one_line(tmp_path):
 
 
 def test_aedat4_dv_reader_refuses_truncated_file(tmp_path, rng):
-    pytest.importorskip("dv_processing")
+    import dv_processing  # noqa: F401  (a required dependency: a failed import fails the test)
+
     ev = _events(rng, D346, 5000, t0=1_600_000_000_000_000)
     path = tmp_path / "a.aedat4"
     with Aedat4Writer(path, D346) as w:

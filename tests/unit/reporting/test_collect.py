@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from nrtool.errors import ReaderError
+from nrtool.io._chunks import ReaderWarning
 from nrtool.reporting.collect import collect_runs, find_run_dirs, swept_keys
 
 
@@ -57,5 +58,9 @@ def test_errors(tmp_path: Path) -> None:
     bad = tmp_path / "bad"
     bad.mkdir()
     (bad / "metrics.json").write_text("{")
-    with pytest.raises(ReaderError, match="cannot read JSON"):
+    # the damaged run is skipped with a warning; nothing valid left → the error names the file
+    with (
+        pytest.warns(ReaderWarning, match="metrics.json: cannot read JSON"),
+        pytest.raises(ReaderError, match=r"1 damaged.*metrics.json: cannot read JSON"),
+    ):
         collect_runs([bad])
