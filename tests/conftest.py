@@ -141,3 +141,38 @@ def run_capped(tmp_path: Path) -> Any:
         )
 
     return run
+
+
+@pytest.fixture
+def tiny_disk(tmp_path: Path) -> Any:
+    """A 2 MiB tmpfs mounted at ``tmp_path / "tiny"`` (a full disk on demand), unmounted after.
+
+    Skips where mounting is not permitted (an unprivileged run): the disk-full paths can only
+    be tested for real on a real file system.
+    """
+    import subprocess
+
+    d = tmp_path / "tiny"
+    d.mkdir()
+    r = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(d)], capture_output=True, check=False
+    )
+    if r.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.decode().strip()}")
+    try:
+        yield d
+    finally:
+        subprocess.run(["umount", "-l", str(d)], check=False)
+
+
+@pytest.fixture
+def fill_disk() -> Any:
+    """``fill_disk(folder, leave_bytes)``: fill the file system of ``folder`` up to that."""
+
+    def fill(folder: Path, leave_bytes: int) -> None:
+        st = os.statvfs(folder)
+        free = st.f_bavail * st.f_frsize
+        with (folder / "filler.bin").open("wb") as f:
+            f.write(b"\0" * max(0, free - leave_bytes))
+
+    return fill

@@ -104,6 +104,15 @@ def _show_warning(
         out.write(format_warning(message, category) + "\n")
 
 
+def _os_error_line(err: OSError | MemoryError) -> str:
+    """One line for an OS error that no nrtool layer caught: the file first where it is known."""
+    if isinstance(err, OSError) and err.filename is not None:
+        return f"{err.filename}: {err.strerror or err}"
+    if isinstance(err, MemoryError):
+        return f"out of memory{': ' + str(err) if str(err) else ''}"
+    return f"{type(err).__name__}: {err}"
+
+
 def main(argv: list[str] | None = None, *, root: typer.Typer | None = None) -> None:
     """Run the CLI with the error boundary (entry point of the ``nrtool`` script).
 
@@ -126,7 +135,7 @@ def main(argv: list[str] | None = None, *, root: typer.Typer | None = None) -> N
     except (OSError, MemoryError) as err:
         if debug:
             raise
-        _fail(f"{type(err).__name__}: {err}")
+        _fail(_os_error_line(err))
         sys.exit(1)
     except KeyboardInterrupt:
         _fail("interrupted")

@@ -16,6 +16,8 @@ from typing import IO, TYPE_CHECKING, Annotated, Any
 
 import typer
 
+from nrtool.core.geometry import MAX_OUTPUT_SIDE
+
 if TYPE_CHECKING:
     from rich.console import Console
     from rich.progress import Progress
@@ -45,9 +47,8 @@ __all__ = [
     "size_check",
 ]
 
-#: Largest sensor side for ``--size`` (px). An 8192×8192 BGR frame is 192 MiB, already more than
-#: any event camera; far above, OpenCV's resize fails (``cv2.error``) or memory runs out.
-MAX_SIDE = 8192
+#: Largest sensor side for ``--size`` (px; :data:`nrtool.core.geometry.MAX_OUTPUT_SIDE`).
+MAX_SIDE = MAX_OUTPUT_SIDE
 #: Seeds are stored as int64 HDF5/JSON attributes: 0 … 2**63 - 1.
 SEED_MAX = 2**63 - 1
 #: Frame-rate bounds of ``--fps`` (frames/s). Timestamps are integer µs, so above 1e6 frames/s
@@ -242,10 +243,16 @@ def console() -> Console:
 
 
 def err_console() -> Console:
-    """Return a rich console on stderr."""
+    """Return a rich console on stderr; into a file or pipe, lines are never folded.
+
+    A log of a sweep is read by ``grep``: one message per line, whatever its length.
+    """
     from rich.console import Console
 
-    return Console(stderr=True)
+    err = Console(stderr=True)
+    if not err.is_terminal:
+        err = Console(stderr=True, soft_wrap=True)
+    return err
 
 
 @contextmanager

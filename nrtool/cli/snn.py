@@ -87,17 +87,10 @@ def run_snn(
 
 
 def _save(fig: Any, path: Path) -> None:
-    """Save a figure through a temporary name: a failed figure leaves the old one intact."""
-    import os
-
+    """Save a figure (``plots.save`` writes a temporary name: a failure keeps the old one)."""
     from nrtool.decode import plots
 
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.png")
-    try:
-        plots.save(fig, tmp)
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    plots.save(fig, path)
 
 
 def _plots(out: Path, res: Any, t_act_ms: float) -> None:

@@ -10,7 +10,12 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
-__all__ = ["SensorGeometry", "parse_size"]
+__all__ = ["MAX_OUTPUT_SIDE", "SensorGeometry", "parse_size"]
+
+#: Largest side (px) of a sensor nrtool resizes *to* (``--size``, a recipe's ``size``): an
+#: 8192×8192 BGR frame is 192 MiB, already more than any event camera; far above, OpenCV's
+#: resize fails (``cv2.error``) or memory runs out.
+MAX_OUTPUT_SIDE = 8192
 
 
 @dataclass(frozen=True, slots=True)

@@ -13,11 +13,14 @@ headless; :func:`save` writes it.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
+
+from nrtool.errors import WriterError
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -41,10 +44,21 @@ def _figure(w: float, h: float) -> Figure:
 
 
 def save(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
-    """Write ``fig`` to ``path`` (format from the suffix)."""
+    """Write ``fig`` to ``path`` (format from the suffix), under a temporary name first.
+
+    Raises:
+        WriterError: the file cannot be written (names ``path``; the partial file is removed).
+    """
     p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, dpi=dpi)
+    tmp = p.with_name(f".{p.stem}.{os.getpid()}.partial{p.suffix}")
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(tmp, dpi=dpi, format=p.suffix.lstrip(".") or "png")
+        tmp.replace(p)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        msg = f"{p}: cannot write the figure: {err.strerror or err}"
+        raise WriterError(msg) from err
     return p
 
 

@@ -19,6 +19,7 @@ refused before any work.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -229,6 +230,7 @@ class _Preview:
             msg = f"{path}: OpenCV cannot write a preview video here (mp4v)"
             raise WriterError(msg)
         self.size = size
+        self.n_frames = 0
 
     def write(self, frame: NDArray[np.uint8], image: NDArray[np.int8]) -> None:
         w, h = self.size
@@ -238,10 +240,19 @@ class _Preview:
         out[image > 0] = ON_BGR
         out[image < 0] = OFF_BGR
         self.writer.write(out)
+        self.n_frames += 1
 
     def close(self) -> None:
+        from nrtool.io.video import check_written_video
+
         self.writer.release()
-        self.tmp.replace(self.path)
+        check_written_video(self.tmp, self.path, self.n_frames)
+        try:
+            self.tmp.replace(self.path)
+        except OSError as err:
+            self.tmp.unlink(missing_ok=True)
+            msg = f"{self.path}: cannot write the preview video: {err.strerror or err}"
+            raise WriterError(msg) from err
 
     def abort(self) -> None:
         self.writer.release()
@@ -286,29 +297,44 @@ class _Pngs:
 
     def __init__(self, folder: Path) -> None:
         self.folder = folder
-        folder.mkdir(parents=True, exist_ok=True)
-        self.tmp = folder / f".nrtool-images.{os.getpid()}.partial"
-        self.tmp.mkdir(exist_ok=True)
+        # a folder this run creates is removed again if the run fails (it held nothing before)
+        self._created = not folder.exists()
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            self.tmp = folder / f".nrtool-images.{os.getpid()}.partial"
+            self.tmp.mkdir(exist_ok=True)
+        except OSError as err:
+            msg = f"{folder}: cannot create the images folder: {err.strerror or err}"
+            raise WriterError(msg) from err
         self.index: list[str] = []
 
     def write(self, name: str, t_us: int, image: NDArray[np.int8]) -> None:
+        # cv2.imwrite reports a full disk only as False, so the message names the usual cause
         if not cv2.imwrite(str(self.tmp / name), _png(image)):
-            msg = f"{self.folder / name}: cannot write PNG"
+            msg = f"{self.folder / name}: cannot write PNG (disk full or not writable?)"
             raise WriterError(msg)
         self.index.append(f"{t_us / 1e6:.6f} {name}\n")
 
     def close(self) -> None:
-        (self.tmp / "timestamps.txt").write_text("".join(self.index))
-        # Renames within one folder: the images and their index replace the old ones at once.
-        names = [line.split(" ", 1)[1].strip() for line in self.index]
-        for name in [*names, "timestamps.txt"]:
-            (self.tmp / name).replace(self.folder / name)
-        self.tmp.rmdir()
+        try:
+            (self.tmp / "timestamps.txt").write_text("".join(self.index))
+            # Renames within one folder: the images and their index replace the old ones at once.
+            names = [line.split(" ", 1)[1].strip() for line in self.index]
+            for name in [*names, "timestamps.txt"]:
+                (self.tmp / name).replace(self.folder / name)
+            self.tmp.rmdir()
+        except OSError as err:
+            self.abort()
+            msg = f"{self.folder}: cannot write the event images: {err.strerror or err}"
+            raise WriterError(msg) from err
 
     def abort(self) -> None:
         import shutil
 
         shutil.rmtree(self.tmp, ignore_errors=True)
+        if self._created:
+            with contextlib.suppress(OSError):  # only if still empty: never delete user files
+                self.folder.rmdir()
 
 
 def _png(image: NDArray[np.int8]) -> NDArray[np.uint8]:

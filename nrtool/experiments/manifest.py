@@ -25,7 +25,6 @@ from __future__ import annotations
 import json
 import os
 import platform as _platform
-import re
 import subprocess
 import sys
 import time
@@ -37,6 +36,11 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from nrtool import __version__
+from nrtool.core.atomic import (  # re-exported: the run directory's cleanup
+    partial_owner,
+    pid_alive,
+    remove_stale_partials,
+)
 from nrtool.errors import ReaderError, WriterError
 
 __all__ = [
@@ -229,79 +233,6 @@ def write_json_atomic(path: Path, obj: Any) -> Path:
     finally:
         tmp.unlink(missing_ok=True)
     return path
-
-
-# --------------------------------------------------------------------------- stale partials
-
-#: ``.NAME.PID.tmp``, ``.NAME.PID.NS.tmp``, ``.STEM.PID.tmp.png``, ``.NAME.PID.partial[.EXT]``
-_PID_PARTIAL = re.compile(r"^\..+?\.(?P<pid>\d+)(?:\.\d+)?\.(?:tmp|partial)(?:\.[^.]+)?$")
-#: ``.NAME.tmp-PID`` (nrtool.snn.output)
-_PID_TMP_DASH = re.compile(r"^\..+\.tmp-(?P<pid>\d+)$")
-#: hidden temporaries without a pid (``.NAME.tmp``, ``.NAME.partial``)
-_NO_PID = re.compile(r"^\..+\.(?:tmp|partial)$")
-
-
-def partial_owner(name: str) -> int | None:
-    """The pid in the name of an nrtool partial file, ``0`` for a pid-less one, None otherwise.
-
-    Args:
-        name: a file name (no folder).
-    """
-    m = _PID_PARTIAL.match(name) or _PID_TMP_DASH.match(name)
-    if m:
-        return int(m.group("pid"))
-    return 0 if _NO_PID.match(name) else None
-
-
-def pid_alive(pid: int) -> bool:
-    """Whether process ``pid`` exists and is not a zombie (this process counts as not alive).
-
-    This process is excluded because callers clean a directory before this process writes into
-    it: a partial carrying our own pid is left by an earlier process that had the same pid.
-    """
-    if pid <= 0 or pid == os.getpid():
-        return False
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True  # another user's process: alive, not ours to judge
-    except OSError:
-        return False
-    try:  # a zombie is dead but still answers kill(0) until reaped
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return True
-    return stat[stat.rfind(")") + 2 : stat.rfind(")") + 3] != "Z"
-
-
-def remove_stale_partials(directory: Path) -> list[Path]:
-    """Remove the partial files of dead processes directly inside ``directory``.
-
-    A partial whose pid is a live process (another writer still at work) is kept; a pid-less
-    temporary is removed (callers own the directory: ``nrtool run`` holds its lock). Files that
-    are not nrtool partials are never touched.
-
-    Returns:
-        The removed files.
-    """
-    removed: list[Path] = []
-    try:
-        entries = list(directory.iterdir())
-    except OSError:
-        return removed
-    for p in entries:
-        pid = partial_owner(p.name)
-        if pid is None or pid_alive(pid):
-            continue
-        try:
-            if p.is_file() or p.is_symlink():
-                p.unlink()
-                removed.append(p)
-        except OSError:
-            continue  # vanished meanwhile, or not ours to remove
-    return removed
 
 
 def _default(o: object) -> Any:

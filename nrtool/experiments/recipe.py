@@ -66,6 +66,7 @@ from pydantic import Field, ValidationError, field_validator
 
 from nrtool import __version__
 from nrtool.core.config import StageConfig, load_toml, parse_override
+from nrtool.core.geometry import MAX_OUTPUT_SIDE, parse_size
 from nrtool.errors import ConfigError, NrtoolError, RecipeError
 
 __all__ = [
@@ -155,15 +156,34 @@ class EmulationOptions(StageConfig):
         stop_s: end time (exclusive) [s from the first frame].
         fps: frame rate for index-based timestamps (videos, image folders).
         keep_events: keep ``events.h5`` in the run directory.
+        compression: HDF5 column filter of ``events.h5`` (blosc-lz4, gzip or none).
+
+    The bounds are those of ``nrtool emulate``'s options (a recipe must not be a way around
+    them): erosion ≤ 1024 px, fps in [0.01, 10⁶], finite times ≥ 0.
     """
 
     input: str = Field(min_length=1)
-    erosion: int = Field(0, ge=0)
+    erosion: int = Field(0, ge=0, le=1024)
     size: str | None = None
-    start_s: float | None = None
-    stop_s: float | None = None
-    fps: float | None = Field(None, gt=0)
+    start_s: float | None = Field(None, ge=0, allow_inf_nan=False)
+    stop_s: float | None = Field(None, gt=0, allow_inf_nan=False)
+    fps: float | None = Field(None, ge=0.01, le=1e6, allow_inf_nan=False)
     keep_events: bool = True
+    compression: Literal["blosc-lz4", "gzip", "none"] = "blosc-lz4"
+
+    @field_validator("size")
+    @classmethod
+    def _size_fits(cls, v: str | None) -> str | None:
+        if v is None:
+            return v
+        try:
+            s = parse_size(v)
+        except ValueError as err:
+            raise ValueError(str(err)) from None
+        if max(s.width, s.height) > MAX_OUTPUT_SIDE:
+            msg = f"each side of size must be at most {MAX_OUTPUT_SIDE} px, got {v!r}"
+            raise ValueError(msg)
+        return v
 
 
 _OPTION_MODELS: dict[str, type[StageConfig]] = {

@@ -639,6 +639,7 @@ def _run_emulate(spec: RunSpec, run_dir: Path) -> tuple[dict[str, Any], dict[str
         o["input"], out, method=method, params=emu, erosion=int(o.get("erosion", 0)),
         size=parse_size(o["size"]) if o.get("size") else None, start_s=o.get("start_s"),
         stop_s=o.get("stop_s"), fps=o.get("fps"), seed=spec.seed,
+        compression=str(o.get("compression", "blosc-lz4")),
     )  # fmt: skip
     if not o.get("keep_events", True):
         out.unlink(missing_ok=True)

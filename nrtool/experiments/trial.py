@@ -104,28 +104,21 @@ def write_trajectory_h5(
     ``/perception/<column>`` float64 (m,) datasets (:data:`PERCEPTION_FIELDS`); root attributes
     ``format``, ``format_version``, ``reason``, ``pair_names`` (JSON) and ``meta`` (JSON).
     """
-    import h5py
+    from nrtool.io.hdf5 import create_h5
 
-    tmp = _tmp(path)
-    try:
-        with h5py.File(tmp, "w") as f:
-            f.attrs["format"] = TRAJECTORY_FORMAT
-            f.attrs["format_version"] = 1
-            f.attrs["reason"] = traj.reason
-            f.attrs["pair_names"] = json.dumps(list(traj.pair_names))
-            f.attrs["meta"] = json.dumps(dict(traj.meta), default=str)
-            g = f.create_group("trajectory")
-            for name, arr in traj.arrays().items():
-                g.create_dataset(name, data=np.asarray(arr))
-            if perception is not None:
-                pg = f.create_group("perception")
-                for name, col in perception.items():
-                    pg.create_dataset(name, data=np.asarray(col, dtype=np.float64))
-        tmp.replace(path)
-    except OSError as err:
-        tmp.unlink(missing_ok=True)
-        msg = f"{path}: cannot write trajectory: {err.strerror or err}"
-        raise WriterError(msg) from err
+    with create_h5(path, "trajectory") as f:
+        f.attrs["format"] = TRAJECTORY_FORMAT
+        f.attrs["format_version"] = 1
+        f.attrs["reason"] = traj.reason
+        f.attrs["pair_names"] = json.dumps(list(traj.pair_names))
+        f.attrs["meta"] = json.dumps(dict(traj.meta), default=str)
+        g = f.create_group("trajectory")
+        for name, arr in traj.arrays().items():
+            g.create_dataset(name, data=np.asarray(arr))
+        if perception is not None:
+            pg = f.create_group("perception")
+            for name, col in perception.items():
+                pg.create_dataset(name, data=np.asarray(col, dtype=np.float64))
     return path
 
 
@@ -585,6 +578,9 @@ def write_video(
         tmp.unlink(missing_ok=True)
         raise
     wr.release()
+    from nrtool.io.video import check_written_video
+
+    check_written_video(tmp, path, n)
     try:
         tmp.replace(path)
     except OSError as err:

@@ -9,7 +9,6 @@ everything. Metadata is available without reading the payload where the format a
 from __future__ import annotations
 
 import contextlib
-import os
 from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -19,6 +18,7 @@ from typing import Any, Literal, Self
 
 import numpy as np
 
+from nrtool.core.atomic import partial_name, remove_stale_partials_of
 from nrtool.core.events import EventArray
 from nrtool.core.frames import FrameStream
 from nrtool.core.geometry import SensorGeometry
@@ -240,7 +240,7 @@ class EventWriter(ABC):
         if self.path.exists() and not overwrite:
             msg = f"{self.path}: file exists (pass overwrite=True or choose another name)"
             raise WriterError(msg)
-        self._tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.partial")
+        self._tmp = partial_name(self.path)
         self._is_open = False
         self._last_t: int | None = None
         self.n_events = 0
@@ -272,7 +272,7 @@ class EventWriter(ABC):
         """Remove stale partials of this output, then create the temporary file."""
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._remove_stale_partials()
+            remove_stale_partials_of(self.path)
             self._open_tmp(self._tmp)
         except OSError as err:
             with contextlib.suppress(OSError):
@@ -281,19 +281,6 @@ class EventWriter(ABC):
             msg = f"{self.path}: cannot create output: {_os_text(err)}"
             raise WriterError(msg) from err
         self._is_open = True
-
-    def _remove_stale_partials(self) -> None:
-        """Delete ``.{name}.{pid}.partial`` files of this output whose process is gone."""
-        prefix, suffix = f".{self.path.name}.", ".partial"
-        for q in self.path.parent.iterdir():
-            name = q.name
-            if not (name.startswith(prefix) and name.endswith(suffix)):
-                continue
-            pid_text = name[len(prefix) : len(name) - len(suffix)]
-            if not pid_text.isdigit() or _pid_alive(int(pid_text)):
-                continue
-            with contextlib.suppress(OSError):  # another process may have removed it first
-                q.unlink()
 
     def _fail(self, err: OSError, doing: str) -> WriterError:
         """Abort the write after ``err`` and return the one-line error naming the output."""
@@ -385,19 +372,6 @@ def _os_text(err: OSError) -> str:
         return f"[Errno {err.errno}] {err.strerror}"
     text = str(err).strip()
     return text.splitlines()[0] if text else type(err).__name__
-
-
-def _pid_alive(pid: int) -> bool:
-    """True when a process ``pid`` exists (or cannot be checked: then it is kept, to be safe)."""
-    if pid <= 0:
-        return True
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except OSError:  # PermissionError: it exists under another user
-        return True
-    return True
 
 
 def window_slice(t: np.ndarray[Any, Any], start_us: int | None, stop_us: int | None) -> slice:

@@ -47,6 +47,7 @@ import hdf5plugin
 import numpy as np
 from numpy.typing import NDArray
 
+from nrtool.core.atomic import partial_name, remove_stale_partials_of
 from nrtool.core.events import EventArray
 from nrtool.core.frames import ColorOrder, FrameStream
 from nrtool.core.geometry import SensorGeometry
@@ -68,6 +69,7 @@ __all__ = [
     "FORMAT_VERSION",
     "Hdf5EventWriter",
     "NrtoolHdf5Recording",
+    "create_h5",
     "frames_chunks",
     "is_nrtool_hdf5",
     "open_hdf5",
@@ -186,6 +188,67 @@ class _Sink(io.RawIOBase):
             self._f.close()
         finally:
             super().close()
+
+
+@contextlib.contextmanager
+def create_h5(path: str | Path, what: str = "file") -> Iterator[h5py.File]:
+    """Create the HDF5 file ``path`` atomically: yield an open ``h5py.File`` on a temporary name.
+
+    The file is written through :class:`_Sink`, so a full disk never reaches the HDF5 library
+    (which would print dozens of "Exception ignored" lines and can crash in its destructors);
+    it becomes one :class:`~nrtool.errors.WriterError` naming ``path``. The temporary file
+    (``.NAME.PID.partial``) is renamed to ``path`` when the block ends without an exception and
+    removed otherwise, so an existing ``path`` is replaced only by a complete file.
+
+    Args:
+        path: destination file.
+        what: what the file holds, for the error message (``"trajectory"``, ``"SNN result"``).
+
+    Raises:
+        WriterError: the file or its folder cannot be created or written.
+    """
+    dest = Path(path)
+    tmp = partial_name(dest)
+    done = False
+    try:
+        try:
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            remove_stale_partials_of(dest)
+            sink = _Sink(tmp)
+        except OSError as err:
+            msg = f"{dest}: cannot create the {what}: {err.strerror or err}"
+            raise WriterError(msg) from err
+        try:
+            h5 = h5py.File(sink, "w")
+            try:
+                yield h5
+            finally:
+                try:
+                    h5.close()
+                except (OSError, RuntimeError):
+                    if sink.failed is None:
+                        raise
+        except (OSError, RuntimeError) as err:
+            if sink.failed is None and not isinstance(err, OSError):
+                raise
+            cause = sink.failed or err
+            msg = f"{dest}: cannot write the {what}: {getattr(cause, 'strerror', None) or cause}"
+            raise WriterError(msg) from cause
+        finally:
+            sink.close()
+        if sink.failed is not None:
+            msg = f"{dest}: cannot write the {what}: {sink.failed.strerror or sink.failed}"
+            raise WriterError(msg) from sink.failed
+        try:
+            tmp.replace(dest)
+        except OSError as err:
+            msg = f"{dest}: cannot write the {what}: {err.strerror or err}"
+            raise WriterError(msg) from err
+        done = True
+    finally:
+        # any failure (a full disk, a bad attribute, KeyboardInterrupt) removes the partial
+        if not done:
+            tmp.unlink(missing_ok=True)
 
 
 class Hdf5EventWriter(EventWriter):

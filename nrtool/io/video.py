@@ -30,6 +30,8 @@ every reader) and yields chunks of at most ``chunk_size`` frames; decoding is la
 
 from __future__ import annotations
 
+import contextlib
+import os
 import re
 from collections.abc import Iterator
 from pathlib import Path
@@ -40,7 +42,7 @@ from numpy.typing import NDArray
 
 from nrtool.core.frames import FrameStream
 from nrtool.core.geometry import SensorGeometry
-from nrtool.errors import ReaderError
+from nrtool.errors import ReaderError, WriterError
 from nrtool.io.base import Recording, StreamInfo, window_slice
 from nrtool.io.detect import esim_images_dir
 
@@ -49,6 +51,7 @@ __all__ = [
     "TIMESTAMP_FILES",
     "ImageFolderRecording",
     "VideoRecording",
+    "check_written_video",
     "natural_key",
     "read_timestamps_file",
 ]
@@ -384,3 +387,33 @@ class ImageFolderRecording(Recording):
                     raise ReaderError(msg)
                 imgs.append(img)
             yield FrameStream(np.stack(imgs), self.t[a:b].copy(), "bgr")
+
+
+def check_written_video(tmp: Path, dest: Path, n_frames: int) -> None:
+    """Check a video that ``cv2.VideoWriter`` has just released, before it is renamed to ``dest``.
+
+    OpenCV's writer reports no error at all when the disk fills up: it leaves a truncated file
+    without its index. Reopening it and reading its frame count is the only way to know.
+
+    Args:
+        tmp: the released temporary file.
+        dest: the final name (for the message).
+        n_frames: frames written.
+
+    Raises:
+        WriterError: the file does not open or holds fewer frames (the partial is removed).
+    """
+    cap = cv2.VideoCapture(str(tmp))
+    try:
+        count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) if cap.isOpened() else -1
+    finally:
+        cap.release()
+    if count < n_frames:
+        tmp.unlink(missing_ok=True)
+        free = ""
+        with contextlib.suppress(OSError):
+            st = os.statvfs(dest.parent)
+            free = f"; {st.f_bavail * st.f_frsize:,} bytes free there"
+        got = "does not open" if count < 0 else f"holds {count} of {n_frames} frames"
+        msg = f"{dest}: cannot write the video: the finished file {got} (disk full?{free})"
+        raise WriterError(msg)

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import os
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -80,33 +79,21 @@ def write_snn_h5(
         WriterError: the file cannot be written, or an unknown compression.
     """
     from nrtool import __version__
+    from nrtool.io.hdf5 import create_h5
 
     dest = Path(path)
     filters = _filters(compression)
-    tmp = dest.with_name(f".{dest.name}.tmp-{os.getpid()}")
-    done = False
-    try:
-        dest.parent.mkdir(parents=True, exist_ok=True)
-        with h5py.File(tmp, "w") as f:
-            f.attrs["format"] = FORMAT_NAME
-            f.attrs["format_version"] = FORMAT_VERSION
-            f.attrs["producer"] = f"nrtool {__version__}"
-            for k, v in attrs.items():
-                f.attrs[k] = json.dumps(v) if isinstance(v, (dict, list, tuple)) else v
-            g = f.create_group("steps")
-            for name, arr in steps.items():
-                a = np.asarray(arr)
-                big = a.ndim >= 3 and a.size > 4096
-                g.create_dataset(name, data=a, **(filters if big else {}))
-        tmp.replace(dest)
-        done = True
-    except OSError as err:
-        msg = f"{dest}: cannot write ({err})"
-        raise WriterError(msg) from err
-    finally:
-        # Any failure (TypeError from an attribute, KeyboardInterrupt, …) removes the partial.
-        if not done:
-            tmp.unlink(missing_ok=True)
+    with create_h5(dest, "SNN result") as f:
+        f.attrs["format"] = FORMAT_NAME
+        f.attrs["format_version"] = FORMAT_VERSION
+        f.attrs["producer"] = f"nrtool {__version__}"
+        for k, v in attrs.items():
+            f.attrs[k] = json.dumps(v) if isinstance(v, (dict, list, tuple)) else v
+        g = f.create_group("steps")
+        for name, arr in steps.items():
+            a = np.asarray(arr)
+            big = a.ndim >= 3 and a.size > 4096
+            g.create_dataset(name, data=a, **(filters if big else {}))
     return dest
 
 

@@ -208,3 +208,29 @@ def test_schema_lists_the_fields() -> None:
     assert {"name", "kind", "seed", "params", "set", "sweep", "trials"} <= set(s["properties"])
     assert "source" not in s["properties"]
     json.dumps(s)
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "match"),
+    [
+        ("erosion", 1_000_000, r"emulation\.erosion"),
+        ("fps", 1e-9, r"emulation\.fps"),
+        ("fps", float("nan"), r"emulation\.fps"),
+        ("start_s", float("inf"), r"emulation\.start_s"),
+        ("size", "65536x65536", r"emulation\.size.*8192"),
+        ("size", "big", r"emulation\.size.*WIDTHxHEIGHT"),
+        ("compression", "zip", r"emulation\.compression"),
+    ],
+)
+def test_emulation_options_keep_the_cli_bounds(key: str, value: Any, match: str) -> None:
+    # a recipe is no way around the bounds of `nrtool emulate` (issue 9: memory from options)
+    data = {"name": "x", "kind": "emulate", "emulation": {"input": "a.mp4", key: value}}
+    with pytest.raises(RecipeError, match=match):
+        recipe_from_dict(data)
+
+
+def test_trials_compression_is_a_choice() -> None:
+    ok = recipe_from_dict({"name": "x", "kind": "trials", "trials": {"compression": "gzip"}})
+    assert ok.options.model_dump()["compression"] == "gzip"
+    with pytest.raises(RecipeError, match=r"trials\.compression"):
+        recipe_from_dict({"name": "x", "kind": "trials", "trials": {"compression": "lz77"}})

@@ -289,7 +289,8 @@ def test_partial_owner_names() -> None:
     assert mf.partial_owner(".a.tmp") == 0
     assert mf.partial_owner("metrics.json") is None
     assert mf.partial_owner(".gitignore") is None
-    assert not mf.pid_alive(os.getpid())
+    assert not mf.pid_alive(os.getpid(), this_process=False)
+    assert mf.pid_alive(os.getpid())  # by default this process is alive (it may be writing)
     assert mf.pid_alive(os.getppid())
 
 
@@ -355,3 +356,21 @@ def test_run_log_names_its_file_on_a_full_disk(
     with pytest.raises(WriterError, match=rf"^{tmp_path / 'log.txt'}: cannot write: No space"):
         _write_log(tmp_path, ["line"])
     assert list(tmp_path.iterdir()) == []
+
+
+# --------------------------------------------------------------------------- compression
+
+
+def test_recipe_compression_reaches_the_events_file(tmp_path: Path, cli: Any) -> None:
+    import h5py
+
+    p = tmp_path / "emu.toml"
+    p.write_text(
+        'name = "emu"\nkind = "emulate"\n[set]\nmethod = "m1"\n'
+        f'[emulation]\ninput = "{CLIP}"\nstop_s = 0.3\ncompression = "gzip"\n'
+    )
+    code, _, err = cli("run", p, "-o", tmp_path / "o")
+    assert code == 0, err
+    (events,) = (tmp_path / "o").glob("*/events.h5")
+    with h5py.File(events) as f:
+        assert f["events/x"].compression == "gzip"

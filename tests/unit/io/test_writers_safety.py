@@ -28,21 +28,6 @@ def _events(n: int = 1000) -> EventArray:
     )
 
 
-@pytest.fixture
-def tiny_disk(tmp_path: Path):  # type: ignore[no-untyped-def]
-    d = tmp_path / "tiny"
-    d.mkdir()
-    r = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(d)], capture_output=True, check=False
-    )
-    if r.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.decode().strip()}")
-    try:
-        yield d
-    finally:
-        subprocess.run(["umount", "-l", str(d)], check=False)
-
-
 WRITE_TOO_MUCH = textwrap.dedent(
     """
     import sys
@@ -195,3 +180,32 @@ def test_convert_passes_compression_to_the_writer(tmp_path: Path) -> None:
         convert(src, tmp_path / "bad.h5", compression="zip")
     # AEDAT 4 and MCAP keep their own compression
     convert(src, tmp_path / "o.aedat4", compression="blosc-lz4")
+
+
+def test_create_h5_is_atomic_and_cleans_stale_partials(tmp_path: Path) -> None:
+    from nrtool.core.atomic import partial_name
+    from nrtool.io.hdf5 import create_h5
+
+    dest = tmp_path / "r.h5"
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True)  # fmt: skip
+    stale = tmp_path / f".r.h5.{int(dead.stdout)}.partial"
+    stale.write_bytes(b"left by a killed writer")
+    dest.write_bytes(b"the user's old file")
+    def fail_half_way() -> None:
+        with create_h5(dest, "test") as f:
+            f["x"] = np.arange(3)
+            assert partial_name(dest).exists() and not stale.exists()
+            raise KeyError("boom")
+
+    with pytest.raises(KeyError):
+        fail_half_way()
+    assert dest.read_bytes() == b"the user's old file"  # a failed write keeps the old file
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.h5"]
+    with create_h5(dest, "test") as f:
+        f["x"] = np.arange(3)
+    import h5py
+
+    with h5py.File(dest) as f:
+        assert f["x"][:].tolist() == [0, 1, 2]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.h5"]
