@@ -39,11 +39,25 @@ def _render(title: str, rows: list[dict[str, Any]], as_json: bool) -> None:
     keys: list[str] = []
     for r in rows:
         keys.extend(k for k in r if k not in keys)
-    for k in keys:
+    # Long texts (what was timed, the baseline's name…) would squeeze every column into a
+    # sliver; they go under the table as notes, one line each, keyed by the row's first cell.
+    long = {k for k in keys if any(isinstance(r.get(k), str) and len(r[k]) > _WIDE for r in rows)}
+    cols = [k for k in keys if k not in long]
+    for k in cols:
         table.add_column(k, justify="right")
+    notes: list[str] = []
     for r in rows:
-        table.add_row(*[_fmt(r.get(k)) for k in keys])
-    console().print(table)
+        table.add_row(*[_fmt(r.get(k)) for k in cols])
+        label = _fmt(r.get(cols[0])) if cols else ""
+        notes.extend(f"{label}: {k} = {r[k]}" for k in keys if k in long and r.get(k) is not None)
+    out = console()
+    out.print(table)
+    for line in notes:
+        out.print(line, markup=False, highlight=False)
+
+
+#: string cells longer than this become notes under the table
+_WIDE = 28
 
 
 def _fmt(v: Any) -> str:

@@ -87,6 +87,35 @@ class EventArray:
 
     # ---------------------------------------------------------------- construction
     @classmethod
+    def trusted(
+        cls,
+        x: NDArray[np.uint16],
+        y: NDArray[np.uint16],
+        t: NDArray[np.int64],
+        p: NDArray[np.uint8],
+        sensor: SensorGeometry,
+    ) -> EventArray:
+        """Wrap columns that the caller has already proved valid, without checking them again.
+
+        For decoders that establish every invariant while they decode (dtypes, equal lengths,
+        t non-decreasing, x < width, y < height, p in {0, 1}): the checks of the normal
+        constructor are one pass over t and three over x, y, p, a measurable share of a fast
+        reader's time. Dtypes and shapes are still asserted (cheap); the rest is the caller's
+        promise. Anything else builds an ``EventArray`` normally.
+        """
+        for name, col, dt in (("x", x, np.uint16), ("y", y, np.uint16), ("t", t, np.int64),
+                              ("p", p, np.uint8)):  # fmt: skip
+            if col.dtype != dt or col.ndim != 1 or len(col) != len(t):
+                want = f"{np.dtype(dt).name} of length {len(t)}"
+                msg = f"EventArray.trusted: column {name} is not {want}"
+                raise ValueError(msg)
+        ev: EventArray = object.__new__(cls)
+        for name, col in (("x", x), ("y", y), ("t", t), ("p", p)):
+            object.__setattr__(ev, name, readonly(col))
+        object.__setattr__(ev, "sensor", sensor)
+        return ev
+
+    @classmethod
     def empty(cls, sensor: SensorGeometry) -> EventArray:
         """Return an array with no events."""
         return cls(

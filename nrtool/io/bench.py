@@ -17,8 +17,8 @@ rosbag2      same, sqlite3 storage, CDR                           rosbags ``dese
 hdf5         :class:`~nrtool.io.hdf5.NrtoolHdf5Recording`          plain h5py read of the 4 columns
                                                                   (gzip file and uncompressed)
 prophesee    :class:`~nrtool.io.prophesee.PropheseeRawRecording`  expelliarmus ``Wizard.read`` of
-evt 2.0/3.0  (all chunks, validated ``EventArray`` s)             the same ``.raw`` file (a
-                                                                  structured array); the row says
+evt 2.0/3.0  (open + all chunks as ``EventArray`` s, checked in   the same ``.raw`` file (a
+             the decoding pass)                                   structured array); the row says
                                                                   so when expelliarmus is missing
 memory       peak traced memory while streaming a file many       the file size
              times the chunk size
@@ -26,7 +26,10 @@ memory       peak traced memory while streaming a file many       the file size
 
 ``ratio`` = reference time / nrtool time (> 1: nrtool is faster). Times are medians of the
 repeats (the Prophesee rows interleave nrtool and reference repeats, so both see the same load
-on a shared machine). ``--quick`` uses ~200 k events and fewer repeats.
+on a shared machine). Both Prophesee paths start from the file path (expelliarmus opens and
+reads the file in C, nrtool opens the recording and reads it in blocks) and end with x, y, t, p
+in memory; both are run once before the timed repeats, so the file is in the page cache for
+both. ``--quick`` uses ~200 k events and fewer repeats.
 """
 
 from __future__ import annotations
@@ -408,15 +411,37 @@ def _bench_prophesee(tmp: Path, n: int, repeats: int) -> list[dict[str, Any]]:
             continue
         wiz = Wizard(encoding=f"evt{evt[0]}")
 
-        def ref(path: Path = path, wiz: Any = wiz) -> int:
-            return len(wiz.read(path))
+        def ref(path: Path = path, wiz: Any = wiz) -> Any:
+            return wiz.read(path)
 
-        ref()
+        def ref_len(ref: Callable[[], Any] = ref) -> int:
+            return len(ref())
+
+        # once, untimed (this also warms the page cache for both): nrtool must return the
+        # encoded events exactly, expelliarmus the same x, y, p. Its EVT 3.0 t is off by
+        # multiples of 4096 µs here (expelliarmus 1.1.12 also adds 4096 µs when TIME_LOW
+        # decreases right after a TIME_HIGH); the row says whether its t matched.
+        got = ref()
+        with PropheseeRawRecording(path) as rec:
+            parts = list(rec.events())
+        ref_t_ok = True
+        for col, want in zip("xytp", (x, y, t, p), strict=True):
+            mine = np.concatenate([getattr(c, col) for c in parts]).astype(np.int64)
+            theirs = got[col].astype(np.int64)
+            if not np.array_equal(mine, np.asarray(want, np.int64)):
+                msg = f"{name}: nrtool's {col} differs from the encoded events"
+                raise RuntimeError(msg)
+            if col == "t":
+                ref_t_ok = bool(np.array_equal(mine, theirs))
+            elif not np.array_equal(mine, theirs):
+                msg = f"{name}: nrtool and expelliarmus disagree on {col}"
+                raise RuntimeError(msg)
+        del parts, got
         # interleave the repeats: on a shared machine both see the same load
         t_a, t_b, n1, n2 = [], [], 0, 0
         for _ in range(repeats):
             ta, n1 = _median_time(ours, 1)
-            tb, n2 = _median_time(ref, 1)
+            tb, n2 = _median_time(ref_len, 1)
             t_a.append(ta)
             t_b.append(tb)
         if n1 != n2:  # pragma: no cover - a reader disagreement is a bug worth shouting about
@@ -430,6 +455,9 @@ def _bench_prophesee(tmp: Path, n: int, repeats: int) -> list[dict[str, Any]]:
                 "expelliarmus Wizard.read (structured array)",
                 statistics.median(t_b),
                 "ratio >= 1",
+                repeats=repeats,
+                timed="file path to x, y, t, p arrays, both; page cache warm",
+                reference_t_matches=ref_t_ok,
             )
         )
     return rows

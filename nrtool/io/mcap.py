@@ -55,6 +55,11 @@ def _first_line(err: BaseException) -> str:
     return text.splitlines()[0] if text else type(err).__name__
 
 
+#: Largest plausible compression of Message records inside MCAP chunks (zstd on constant
+#: payloads reaches a few hundred to one); summary counts beyond it are not trusted.
+_MAX_RECORD_RATIO = 4096
+
+
 class McapRecording(MessageRecording):
     """A plain MCAP file, or the ``.mcap`` files of a rosbag2 MCAP-storage bag directory.
 
@@ -113,6 +118,28 @@ class McapRecording(MessageRecording):
                     "read up to there"
                 )
 
+    def _plausible_counts(self, k: int, stats: Any) -> bool:
+        """Whether the summary's message counts can be true of file ``k`` (warned if not).
+
+        A Message record takes at least 31 bytes (opcode, length, channel, sequence and two
+        times); chunks compress them, but not beyond :data:`_MAX_RECORD_RATIO` to one. A count
+        above that bound (a crafted or damaged summary: 10¹² messages in a 10 kB file) is not
+        reported; the messages are counted by a scan.
+        """
+        try:
+            claimed = sum(int(v) for v in stats.channel_message_counts.values())
+            claimed = max(claimed, int(stats.message_count))
+            size = self.files[k].stat().st_size
+        except (OSError, TypeError, ValueError):
+            return False
+        if claimed < 0 or claimed * 31 > size * _MAX_RECORD_RATIO:
+            warn_reader(
+                f"{self.files[k]}: the summary claims {claimed} messages, more than "
+                f"{size:,} bytes can hold; counting them by a scan"
+            )
+            return False
+        return True
+
     def _meta(
         self,
     ) -> tuple[dict[tuple[int, int], Any], dict[tuple[int, int], Any], dict[tuple[int, int], int]]:
@@ -124,6 +151,8 @@ class McapRecording(MessageRecording):
 
         for k, s in enumerate(self._summaries):
             stats = getattr(s, "statistics", None) if s is not None else None
+            if stats is not None and not self._plausible_counts(k, stats):
+                stats = None  # counted by the scan below instead
             if s is not None and stats is not None and s.channels:
                 schemas.update({(k, i): v for i, v in s.schemas.items()})
                 channels.update({(k, i): v for i, v in s.channels.items()})

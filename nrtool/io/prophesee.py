@@ -17,12 +17,16 @@ little-endian:
   :func:`nrtool.io.messages.decode_evt3`).
 
 Both are decoded by compiled (numba, cached) state machines that resume at any word, so the
-file is read in blocks of ``_BLOCK_BYTES`` and the decoded events go through the shared
-:class:`~nrtool.io._chunks.EventChunker`: memory is bounded by the block and the chunk size,
-never by the file. (Blocks are read with ``readinto`` into one buffer rather than memory-mapped:
-a map of a many-GB file would count against an address-space limit.) Events before the first
-TIME_HIGH have no time base and are dropped, as Metavision's decoders do; words of reserved
-types are skipped; a trailing partial word is ignored. Each repair is one
+file is read in blocks of ``_BLOCK_BYTES``: memory is bounded by the block and the chunk size,
+never by the file. A whole-stream read decodes each block in one pass straight into the chunk
+buffer, and the same pass proves the chunk time-ordered and inside the sensor, so it is built
+without re-validation; a chunk it cannot prove is dropped-outside / re-sorted / clamped exactly
+as the shared :class:`~nrtool.io._chunks.EventChunker` does (same chunks, same warnings). A
+time window goes through the chunker itself, which also stops reading past the window.
+(Blocks are read with ``readinto`` into one buffer rather than memory-mapped: a map of a
+many-GB file would count against an address-space limit.) Events before the first TIME_HIGH
+have no time base and are dropped, as Metavision's decoders do; words of reserved types are
+skipped; a trailing partial word is ignored. Each repair is one
 :class:`~nrtool.io._chunks.ReaderWarning`.
 
 **DAT** (Prophesee "DAT File Format"): ``%`` header lines (``% Version 2``, ``% Width 640``,
@@ -68,6 +72,7 @@ _BLOCK_BYTES = 1 << 20  # 1 MiB per read: 256 Ki EVT 2.0 words, 512 Ki EVT 3.0 w
 _PIECE = 1 << 18  # events per piece for the internal passes (geometry, first time, triggers)
 _TRIG_CAP = 1 << 14  # triggers per decode call
 _MAX_HEADER = 1 << 20  # real headers are < 4 kB; a MiB of '%' lines is not a Prophesee file
+_FIRST_READ = 1 << 16  # the header is parsed from this much, read further only if it is longer
 _EVT_MAX_SIDE = 2048  # 11-bit addresses
 _DAT_MAX_SIDE = 16384  # 14-bit addresses
 
@@ -320,6 +325,240 @@ def _evt3_py(
     return k, m
 
 
+# ---------------------------------------------------------------- one-pass (fast) kernels
+# The whole-stream read (no time window) decodes in one pass, straight into the chunk buffer:
+# no count pass. The kernel stops *before* an event word once ``lim`` events are in the
+# buffer (an EVT 3.0 vector is never split, so the buffer holds ``lim + 11``) or before a
+# trigger once the trigger buffer is full, and returns where it stopped; ``st`` resumes it
+# there. In the same pass it gathers what the chunker and EventArray would check afterwards:
+# the max x and y it wrote (the caller drops events outside the sensor only when one is out)
+# and a "repair" flag raised by any event earlier than the one before it, so a chunk whose
+# flag is clear is proven time-ordered and is built without re-validation. (Dropping in the
+# kernel or tracking a running max costs twice as much as these branch-free tracks.)
+# Indices are unsigned: numba then emits no negative-index wraparound on each access, which
+# costs a third of the loop. Fast state: the stream state above (6 / 9 values), then the
+# previous event's t (µs; times are >= 0, so 0 before the first) and the repair flag.
+
+
+def _evt2_fast_py(
+    w: Any,
+    i: Any,
+    st: Any,
+    x: Any,
+    y: Any,
+    t: Any,
+    p: Any,
+    k: Any,
+    lim: Any,
+    tt: Any,
+    tv: Any,
+    tid: Any,
+) -> Any:  # pragma: no cover - compiled by numba
+    tb = st[0]
+    last = st[1]
+    wrap = st[2]
+    have = st[3]
+    unk = st[4]
+    before = st[5]
+    tp = st[6]
+    bad = st[7] != 0
+    one = np.uint64(1)
+    i = np.uint64(i)
+    k = np.uint64(k)
+    lim = np.uint64(lim)
+    # a word holds at most one event: stopping after lim - k words keeps the buffer check
+    # out of the loop
+    n = min(np.uint64(w.shape[0]), i + (lim - k))
+    tcap = tt.shape[0]
+    m = 0
+    acc = 0  # OR of the steps t - previous t: negative when one stepped back
+    xm = 0
+    ym = 0
+    while i < n and not have:
+        # before the first TIME_HIGH: no time base, events and triggers are dropped
+        v = w[i]
+        typ = v >> 28
+        if typ <= 1:
+            before += 1
+        elif typ == 0x8:
+            last = np.int64(v & 0xFFFFFFF)
+            have = 1
+            tb = last << 6
+        elif typ != 0xA and typ != 0xE and typ != 0xF:
+            unk += 1
+        i += one
+    stop: Any = n  # where the loop ends: n, or a trigger that did not fit
+    # (a for loop: LLVM compiles it 15-30% faster than the equivalent while loop)
+    for q in range(i, n):  # the time base is known: no per-word check of it
+        v = w[q]
+        typ = v >> 28
+        if typ <= 1:
+            xx = (v >> 11) & 0x7FF
+            yy = v & 0x7FF
+            tk = tb + ((v >> 22) & 0x3F)
+            x[k] = xx
+            y[k] = yy
+            t[k] = tk
+            p[k] = typ
+            k += one
+            acc |= tk - tp
+            tp = tk
+            xm = max(xm, xx)
+            ym = max(ym, yy)
+        elif typ == 0x8:
+            raw = np.int64(v & 0xFFFFFFF)
+            if raw < last and last - raw > (1 << 27):
+                wrap += 1 << 28  # the 34-bit time wrapped (every 4.77 h)
+            last = raw
+            tb = (wrap + raw) << 6
+        elif typ == 0xA:
+            if m == tcap:
+                stop = q
+                break
+            tt[m] = tb + ((v >> 22) & 0x3F)
+            tv[m] = v & 1
+            tid[m] = (v >> 8) & 0x1F
+            m += 1
+        elif typ != 0xE and typ != 0xF:
+            unk += 1
+    i = stop
+    st[0] = tb
+    st[1] = last
+    st[2] = wrap
+    st[3] = have
+    st[4] = unk
+    st[5] = before
+    st[6] = tp
+    st[7] = bad or acc < 0
+    return np.int64(i), np.int64(k), m, xm, ym
+
+
+def _evt3_fast_py(
+    w: Any,
+    i: Any,
+    st: Any,
+    x: Any,
+    y: Any,
+    t: Any,
+    p: Any,
+    k: Any,
+    lim: Any,
+    tt: Any,
+    tv: Any,
+    tid: Any,
+) -> Any:  # pragma: no cover - compiled by numba
+    yy = st[0]
+    bx = st[1]
+    pol = st[2]
+    th = st[3]
+    tl = st[4]
+    wrap = st[5]
+    have = st[6]
+    unk = st[7]
+    before = st[8]
+    tp = st[9]
+    bad = st[10] != 0
+    tb = wrap + (th << 12)
+    one = np.uint64(1)
+    i = np.uint64(i)
+    k = np.uint64(k)
+    lim = np.uint64(lim)
+    n = np.uint64(w.shape[0])
+    tcap = tt.shape[0]
+    m = 0
+    acc = 0  # as in the EVT 2.0 kernel
+    xm: Any = 0
+    ym: Any = 0
+    stop: Any = n  # where the loop ends: n, or an event or trigger that did not fit
+    for q in range(i, n):  # a for loop (see the EVT 2.0 kernel)
+        v = np.int64(w[q])
+        typ = v >> 12
+        if typ == 0x2:
+            if k >= lim:
+                stop = q
+                break
+            if have:
+                xx = v & 0x7FF
+                tk = tb + tl
+                x[k] = xx
+                y[k] = yy
+                p[k] = (v >> 11) & 1
+                t[k] = tk
+                k += one
+                acc |= tk - tp
+                tp = tk
+                xm = max(xm, xx)
+                ym = max(ym, yy)
+            else:
+                before += 1
+        elif typ == 0x0:
+            yy = v & 0x7FF
+        elif typ == 0x4 or typ == 0x5:
+            nb = 12 if typ == 0x4 else 8
+            msk = v & ((1 << nb) - 1)
+            if have:
+                if msk:
+                    if k >= lim:  # the whole vector goes in the next chunk (never split)
+                        stop = q
+                        break
+                    tk = tb + tl
+                    acc |= tk - tp
+                    tp = tk
+                    ym = max(ym, yy)
+                    b = 0
+                    while msk:
+                        if msk & 1:
+                            x[k] = bx + b
+                            y[k] = yy
+                            p[k] = pol
+                            t[k] = tk
+                            k += one
+                            xm = max(xm, bx + b)
+                        msk >>= 1
+                        b += 1
+            else:
+                while msk:
+                    msk &= msk - 1
+                    before += 1
+            bx += nb
+        elif typ == 0x3:
+            bx = v & 0x7FF
+            pol = (v >> 11) & 1
+        elif typ == 0x6:
+            tl = v & 0xFFF
+        elif typ == 0x8:
+            nth = v & 0xFFF
+            if have and nth < th and th - nth > 2048:
+                wrap += 1 << 24  # the 24-bit sensor time wrapped (every 16.777 s)
+            th = nth
+            have = 1
+            tb = wrap + (th << 12)
+        elif typ == 0xA:
+            if have:
+                if m == tcap:
+                    stop = q
+                    break
+                tt[m] = tb + tl
+                tv[m] = v & 1
+                tid[m] = (v >> 8) & 0xF
+                m += 1
+        elif typ != 0x7 and typ != 0xE and typ != 0xF:
+            unk += 1
+    i = stop
+    st[0] = yy
+    st[1] = bx
+    st[2] = pol
+    st[3] = th
+    st[4] = tl
+    st[5] = wrap
+    st[6] = have
+    st[7] = unk
+    st[8] = before
+    st[9] = tp
+    st[10] = bad or acc < 0
+    return np.int64(i), np.int64(k), m, xm, ym
+
+
 _KERNELS: dict[str, Any] = {}
 _KERNEL_PY = {
     "evt 2.0": (_evt2_count_py, _evt2_py),
@@ -330,6 +569,10 @@ _WORD: dict[str, np.dtype[Any]] = {"evt 2.0": np.dtype("<u4"), "evt 3.0": np.dty
 _HAVE = {"evt 2.0": 3, "evt 3.0": 6}  # state index of "a TIME_HIGH was seen"
 _UNKNOWN = {"evt 2.0": 4, "evt 3.0": 7}  # state index of the unknown-word count
 _BEFORE = {"evt 2.0": 5, "evt 3.0": 8}  # state index of the events before TIME_HIGH
+_FAST_PY = {"evt 2.0": _evt2_fast_py, "evt 3.0": _evt3_fast_py}
+_FAST_KERNELS: dict[str, Any] = {}
+_FAST_STATE_LEN = {"evt 2.0": 8, "evt 3.0": 11}
+_PER_WORD = {"evt 2.0": 1, "evt 3.0": 12}  # at most this many events per word (a vector)
 
 
 def _kernels(encoding: str) -> tuple[Any, Any]:
@@ -342,6 +585,17 @@ def _kernels(encoding: str) -> tuple[Any, Any]:
         fns = tuple(jit(f) for f in _KERNEL_PY[encoding])
         _KERNELS[encoding] = fns
     return fns[0], fns[1]
+
+
+def _fast_kernel(encoding: str) -> Any:
+    """The compiled one-pass kernel of ``encoding`` (numba, cached on disk)."""
+    fn = _FAST_KERNELS.get(encoding)
+    if fn is None:
+        import numba
+
+        fn = numba.njit(cache=True, nogil=True)(_FAST_PY[encoding])
+        _FAST_KERNELS[encoding] = fn
+    return fn
 
 
 def _decode_words(
@@ -395,6 +649,36 @@ def _triggers(tt: I64, tv: U8, tid: U8) -> NDArray[np.void]:
     return out
 
 
+def _trusted_events(x: U16, y: U16, t: I64, p: U8, sensor: SensorGeometry) -> EventArray:
+    """An :class:`EventArray` of columns the one-pass kernel proved valid, not re-validated.
+
+    The kernel wrote the dtypes, p in {0, 1}, x < width, y < height and t non-decreasing
+    (also across chunks), so :meth:`EventArray.trusted` skips the constructor's checks (one
+    pass over t and three over x, y, p per chunk).
+    """
+    return EventArray.trusted(x, y, t, p, sensor)
+
+
+def _repair_chunk(
+    x: U16, y: U16, t: I64, p: U8, last_t: int | None
+) -> tuple[U16, U16, I64, U8, int, int]:
+    """The chunker's repairs of one chunk (:meth:`EventChunker._emit`), exactly.
+
+    A stable sort when the chunk is out of time order, then clamping the events behind the
+    previous chunk's last time ``last_t``. Returns the columns and the events re-sorted and
+    clamped (the chunker's counts).
+    """
+    n_sorted = n_clamped = 0
+    if len(t) > 1 and bool(np.any(t[1:] < t[:-1])):
+        n_sorted = int(np.count_nonzero(t < np.maximum.accumulate(t)))
+        order = np.argsort(t, kind="stable")
+        x, y, t, p = x[order], y[order], t[order], p[order]
+    if last_t is not None and len(t) and int(t[0]) < last_t:
+        n_clamped = int(np.count_nonzero(t < last_t))
+        np.maximum(t, last_t, out=t)
+    return x, y, t, p, n_sorted, n_clamped
+
+
 # ================================================================== header and geometry
 def _read_header(path: Path) -> tuple[PercentHeader, int]:
     """Parse the ``%`` header of ``path``; return it and the file size."""
@@ -404,11 +688,16 @@ def _read_header(path: Path) -> tuple[PercentHeader, int]:
             msg = f"{path}: not a regular file; expected a Prophesee RAW or DAT file"
             raise ReaderError(msg)
         with path.open("rb") as fh:
-            buf = fh.read(_MAX_HEADER)
+            buf = fh.read(_FIRST_READ)
+            hdr = parse_percent_header(buf)
+            # the parse looks at most 4 kB past a line start: one that ended further from
+            # the end of this first read is the parse of the whole file
+            if len(buf) == _FIRST_READ and hdr.data_start + 4096 >= len(buf):
+                buf += fh.read(_MAX_HEADER - len(buf))
+                hdr = parse_percent_header(buf)
     except OSError as err:
         msg = f"{path}: cannot read ({err.strerror or err})"
         raise ReaderError(msg) from err
-    hdr = parse_percent_header(buf)
     if not hdr.lines:
         msg = f"{path}: no '%' header (expected a Prophesee RAW or DAT file)"
         raise ReaderError(msg)
@@ -717,6 +1006,135 @@ class PropheseeRawRecording(_PropheseeRecording):
     def _encoding_label(self) -> str:
         return f"Prophesee RAW {self.encoding.upper()}"
 
+    def _iter_events(
+        self, info: StreamInfo, start_us: int | None, stop_us: int | None, chunk_size: int
+    ) -> Iterator[EventArray]:
+        if start_us is None and stop_us is None:
+            yield from self._iter_all(info, chunk_size)
+        else:  # a window: the chunker applies it and stops reading past ``stop_us``
+            yield from super()._iter_events(info, start_us, stop_us, chunk_size)
+
+    def _iter_all(self, info: StreamInfo, chunk_size: int) -> Iterator[EventArray]:
+        """The whole stream in one pass of the one-pass kernel (see the kernels' comment).
+
+        The chunks, the warnings and the repairs are those of the chunker path: chunks of
+        exactly ``chunk_size`` events (the last may be shorter), events outside the sensor
+        dropped, a chunk the kernel flagged re-sorted and clamped as
+        :meth:`EventChunker._emit` does (:func:`_repair_chunk`); an unflagged chunk is proven
+        valid and built without re-validation (:func:`_trusted_events`).
+        """
+        if chunk_size < 1:
+            msg = f"chunk_size must be >= 1, got {chunk_size}"
+            raise ValueError(msg)
+        enc = self.encoding
+        fast = _fast_kernel(enc)
+        sensor = self.sensor
+        width, height = sensor.width, sensor.height
+        prev, flag = _STATE_LEN[enc], _STATE_LEN[enc] + 1  # fast state: previous t, flag
+        st = np.zeros(_FAST_STATE_LEN[enc], np.int64)
+        pad = _PER_WORD[enc] - 1  # a vector that starts below chunk_size may end past it
+        dtype = _WORD[enc]
+        tt, tv, tid = (
+            np.empty(_TRIG_CAP, np.int64),
+            np.empty(_TRIG_CAP, np.uint8),
+            np.empty(_TRIG_CAP, np.uint8),
+        )
+        trig: list[NDArray[np.void]] = []
+        last_t: int | None = None
+        n_sorted = n_clamped = n_dropped = 0
+        n_words = 0
+
+        def alloc() -> tuple[U16, U16, I64, U8]:
+            c = chunk_size + pad
+            return (
+                np.empty(c, np.uint16),
+                np.empty(c, np.uint16),
+                np.empty(c, np.int64),
+                np.empty(c, np.uint8),
+            )
+
+        def emit(cols: tuple[U16, U16, I64, U8], count: int, flagged: bool) -> EventArray:
+            nonlocal last_t, n_sorted, n_clamped
+            x, y, t, p = cols[0][:count], cols[1][:count], cols[2][:count], cols[3][:count]
+            if count < chunk_size // 4:
+                # a short last chunk: copy it so the full-size buffer is not kept alive
+                x, y, t, p = x.copy(), y.copy(), t.copy(), p.copy()
+            if flagged:
+                x, y, t, p, ns, nc = _repair_chunk(x, y, t, p, last_t)
+                n_sorted += ns
+                n_clamped += nc
+                ev = EventArray(x, y, t, p, sensor)  # validated: the repair is the chunker's
+            else:
+                ev = _trusted_events(x, y, t, p, sensor)
+            if count:
+                last_t = int(t[-1])
+            return ev
+
+        buf = alloc()
+        k = 0
+        for block in self._blocks(self.data_start, dtype.itemsize):
+            words = block.view(dtype)
+            n_words += len(words)
+            i = 0
+            while i < len(words):
+                k0 = k
+                i, k, m, xm, ym = fast(words, i, st, *buf, k, chunk_size, tt, tv, tid)
+                if m:
+                    trig.append(_triggers(tt[:m], tv[:m], tid[:m]))
+                if xm >= width or ym >= height:
+                    # drop the events outside the sensor, as the chunker does with each piece
+                    keep = (buf[0][k0:k] < width) & (buf[1][k0:k] < height)
+                    kept = int(np.count_nonzero(keep))
+                    for col in buf:
+                        col[k0 : k0 + kept] = col[k0:k][keep]
+                    n_dropped += k - k0 - kept
+                    k = k0 + kept
+                if k >= chunk_size:
+                    full, buf = buf, alloc()
+                    carry = k - chunk_size  # the end of an EVT 3.0 vector (< 12 events)
+                    flagged = bool(st[flag])
+                    if carry:
+                        # carried events were checked against their predecessors: keep the flag
+                        buf[0][:carry] = full[0][chunk_size:k]
+                        buf[1][:carry] = full[1][chunk_size:k]
+                        buf[2][:carry] = full[2][chunk_size:k]
+                        buf[3][:carry] = full[3][chunk_size:k]
+                    k = carry
+                    ev = emit(full, chunk_size, flagged)
+                    if flagged and not carry and last_t is not None:
+                        # the next chunk must not step back behind this repaired one
+                        st[flag] = 0
+                        st[prev] = max(int(st[prev]), last_t)
+                    yield ev
+        self._repair_warnings(int(st[_UNKNOWN[enc]]), int(st[_BEFORE[enc]]), n_words)
+        self._note_triggers(info.name, trig)
+        if k:
+            yield emit(buf, k, bool(st[flag]))
+        where = f"{self.path}: "
+        if n_dropped:
+            warn_reader(f"{where}dropped {n_dropped} events outside the {sensor} sensor")
+        if n_sorted:
+            warn_reader(f"{where}{n_sorted} events out of time order were re-sorted")
+        if n_clamped:
+            warn_reader(
+                f"{where}{n_clamped} events stepped back in time across chunks; "
+                "their timestamps were clamped to keep the stream ordered"
+            )
+
+    def _repair_warnings(self, unk: int, before: int, n_words: int) -> None:
+        label = self.encoding.upper()
+        if unk:
+            share = f"{100 * unk / max(n_words, 1):.1f}%"
+            warn_reader(
+                f"{self.path}: skipped {unk} words of reserved types ({share} of the data): "
+                f"corrupt data, or not {label}"
+            )
+        if before:
+            warn_reader(
+                f"{self.path}: dropped {before} events before the first TIME_HIGH word "
+                "(no time base yet)"
+            )
+
     def _fills(
         self,
         capacity: int,
@@ -762,21 +1180,8 @@ class PropheseeRawRecording(_PropheseeRecording):
                     yield n, fill
                     used += n
                 i = j
-        if quiet:
-            return
-        unk, before = int(st[_UNKNOWN[enc]]), int(st[_BEFORE[enc]])
-        label = enc.upper()
-        if unk:
-            share = f"{100 * unk / max(n_words, 1):.1f}%"
-            warn_reader(
-                f"{self.path}: skipped {unk} words of reserved types ({share} of the data): "
-                f"corrupt data, or not {label}"
-            )
-        if before:
-            warn_reader(
-                f"{self.path}: dropped {before} events before the first TIME_HIGH word "
-                "(no time base yet)"
-            )
+        if not quiet:
+            self._repair_warnings(int(st[_UNKNOWN[enc]]), int(st[_BEFORE[enc]]), n_words)
 
 
 _DAT_RECORD = np.dtype([("t", "<u4"), ("w", "<u4")])

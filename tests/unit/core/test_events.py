@@ -107,3 +107,16 @@ def test_concat_rejects_mixed_sensors_and_slices() -> None:
     assert repr(ev).startswith("EventArray(n=2")
     assert ev.t_start_us == 0 and ev.t_end_us == 1
     assert a.t_start_us is None
+
+
+def test_trusted_wraps_read_only_views_and_checks_only_dtypes() -> None:
+    s = SensorGeometry(4, 3)
+    x = np.array([0, 3], np.uint16)
+    ev = EventArray.trusted(x, np.array([0, 2], np.uint16), np.array([1, 2], np.int64),
+                            np.array([0, 1], np.uint8), s)  # fmt: skip
+    assert ev.x.tolist() == [0, 3] and ev.t.tolist() == [1, 2] and ev.sensor == s
+    assert not ev.x.flags.writeable and x.flags.writeable  # a view; the caller's array intact
+    with pytest.raises(ValueError, match="column t is not int64"):
+        EventArray.trusted(x, x, x, np.zeros(2, np.uint8), s)
+    with pytest.raises(ValueError, match="column p is not uint8 of length 2"):
+        EventArray.trusted(x, x, np.zeros(2, np.int64), np.zeros(3, np.uint8), s)

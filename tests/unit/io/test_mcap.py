@@ -214,3 +214,26 @@ def test_not_mcap(tmp_path):
     q.write_bytes(b"nope")
     with pytest.raises(ReaderError, match="not an MCAP file"):
         McapRecording(q)
+
+
+def test_implausible_summary_counts_are_recounted(tmp_path):
+    # a crafted summary claims 10**12 messages in a file of a few hundred bytes (issue 9 §4)
+    path = tmp_path / "lie.mcap"
+    with path.open("wb") as fh:
+        w = Writer(fh)
+        w.start(profile="")
+        sid = w.register_schema("Thing", "jsonschema", b"{}")
+        cid = w.register_channel("/json", "json", sid)
+        for t in range(3):
+            w.add_message(cid, log_time=t, data=b"{}", publish_time=t)
+        stats = w._Writer__statistics  # the writer's own statistics record, before it is written
+        stats.channel_message_counts[cid] = 10**12
+        stats.message_count = 10**12
+        w.finish()
+    def streams() -> list[tuple[str, int | None]]:
+        with open_recording(path) as rec:
+            return [(s.name, s.count) for s in rec.streams]
+
+    with pytest.warns(ReaderWarning, match=r"lie\.mcap: the summary claims 1000000000000"):
+        got = streams()
+    assert got == [("/json", 3)]

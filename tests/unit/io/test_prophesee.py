@@ -8,6 +8,7 @@ independent of nrtool's decoder (plain Python loops over small inputs).
 from __future__ import annotations
 
 import json
+import warnings
 from collections import Counter
 from pathlib import Path
 from typing import Any
@@ -15,6 +16,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from nrtool.core.events import EventArray
 from nrtool.core.geometry import SensorGeometry
 from nrtool.io import READERS, ReaderWarning, detect_format, open_recording
 from nrtool.io.prophesee import (
@@ -298,6 +300,137 @@ def test_evt3_matches_expelliarmus_without_triggers(
     got = read_all(f)
     assert_same(got, (ref["x"], ref["y"], ref["t"], ref["p"]))
     assert_same(got, order)
+
+
+# ------------------------------------------------------------------ one-pass path vs chunker
+# A whole-stream read decodes in one pass and builds the chunks itself; a windowed read goes
+# through the EventChunker. ``start_us=0`` keeps every event (times are >= 0) but takes the
+# chunker path, so the two must agree chunk for chunk and warning for warning.
+def chunks_and_warnings(
+    path: Path, chunk_size: int, *, chunker: bool
+) -> tuple[list[Any], list[str]]:
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        with open_recording(path) as rec:
+            kw: dict[str, Any] = {"start_us": 0} if chunker else {}
+            parts = list(rec.events(chunk_size=chunk_size, **kw))
+    return parts, [str(w.message) for w in caught]
+
+
+def assert_paths_agree(path: Path, chunk_size: int) -> tuple[list[Any], list[str]]:
+    fast, w_fast = chunks_and_warnings(path, chunk_size, chunker=False)
+    ref, w_ref = chunks_and_warnings(path, chunk_size, chunker=True)
+    assert [len(c) for c in fast] == [len(c) for c in ref]
+    for a, b in zip(fast, ref, strict=True):
+        assert a.equals(b)
+        EventArray(a.x, a.y, a.t, a.p, a.sensor)  # every chunk is a valid EventArray
+    assert w_fast == w_ref
+    t = np.concatenate([c.t for c in fast]) if fast else np.empty(0, np.int64)
+    assert np.all(np.diff(t) >= 0)  # ordered across chunks too
+    return fast, w_fast
+
+
+def evt2_any_order(x: Any, y: Any, t: Any, p: Any) -> bytes:
+    """EVT 2.0 of events in the order given (a TIME_HIGH whenever t >> 6 changes, also back)."""
+    out: list[int] = []
+    th = None
+    for xi, yi, ti, pi in zip(x, y, t, p, strict=True):
+        if int(ti) >> 6 != th:
+            th = int(ti) >> 6
+            out.append((0x8 << 28) | (th & 0xFFFFFFF))
+        out.append((int(pi) << 28) | ((int(ti) & 0x3F) << 22) | (int(xi) << 11) | int(yi))
+    return np.asarray(out, "<u4").tobytes()
+
+
+def test_evt2_disorder_and_outside_events_match_the_chunker(
+    tmp_path: Path, rng: np.random.Generator
+) -> None:
+    n = 6000
+    t = 5000 + np.cumsum(rng.integers(0, 4, n))
+    t[::300] -= 700  # steps back: re-sorted within a chunk, clamped across chunk boundaries
+    t[rng.choice(n, 40)] -= 5  # time-low steps back inside one TIME_HIGH
+    x, y = rng.integers(0, 700, n), rng.integers(0, 500, n)  # some outside 640 x 480
+    f = raw_file(tmp_path / "d.raw", "2.0", evt2_any_order(x, y, t, rng.integers(0, 2, n)))
+    for chunk_size in (1, 7, 256, 1000, 10_000):
+        _parts, msgs = assert_paths_agree(f, chunk_size)
+        joined = " | ".join(msgs)
+        assert "outside the 640x480 sensor" in joined
+        assert "re-sorted" in joined or chunk_size == 1
+        if chunk_size in (256, 1000):
+            assert "clamped" in joined
+    # the dropped count is the chunker's: every event outside the sensor
+    outside = int(np.count_nonzero((x >= 640) | (y >= 480)))
+    assert any(f"dropped {outside} events outside" in m for m in msgs)
+
+
+def test_evt2_clean_stream_is_built_trusted_and_read_only(
+    tmp_path: Path, rng: np.random.Generator
+) -> None:
+    import dataclasses
+
+    # the trusted constructor sets every field of EventArray: a new field must fail here
+    assert [fl.name for fl in dataclasses.fields(EventArray)] == ["x", "y", "t", "p", "sensor"]
+    ev = random_events(rng, 5000)
+    f = raw_file(tmp_path / "c.raw", "2.0", evt2_words(*ev))
+    parts, msgs = assert_paths_agree(f, 999)
+    assert msgs == []
+    for c in parts:
+        assert not (c.x.flags.writeable or c.y.flags.writeable or c.t.flags.writeable)
+        assert not c.p.flags.writeable
+        assert c.sensor == SensorGeometry(640, 480)
+    assert [len(c) for c in parts] == [999] * 5 + [5]
+
+
+def evt3_vector_stream() -> bytes:
+    """EVT 3.0 with VECT_12 / VECT_8 runs straddling the sensor edge (x 630..649 at 640 wide),
+    ADDR_Y rows past the bottom, and TIME_HIGH stepping back (no wrap)."""
+    w: list[int] = []
+    for k in range(400):
+        th = 10 + k - (30 if k % 97 == 96 else 0)
+        w += [(0x8 << 12) | th, (0x6 << 12) | (k * 7 % 4096)]
+        w.append(470 + k % 15)  # ADDR_Y: rows 480.. are outside
+        w.append((0x3 << 12) | ((k & 1) << 11) | (600 + k % 40))  # VECT_BASE_X
+        w += [(0x4 << 12) | 0xFFF, (0x5 << 12) | 0xA5]  # 12 then 4 pixels
+        w.append((0x2 << 12) | (1 << 11) | (k % 650))  # one ADDR_X
+    return np.asarray(w, "<u2").tobytes()
+
+
+def test_evt3_vectors_across_chunks_and_the_edge_match_the_chunker(tmp_path: Path) -> None:
+    f = raw_file(tmp_path / "v.raw", "3.0", evt3_vector_stream())
+    for chunk_size in (1, 5, 11, 12, 13, 500, 100_000):
+        parts, msgs = assert_paths_agree(f, chunk_size)
+        assert all(len(c) == chunk_size for c in parts[:-1])
+        assert any("outside the 640x480 sensor" in m for m in msgs)
+
+
+def test_triggers_beyond_one_buffer_are_all_counted(
+    tmp_path: Path, rng: np.random.Generator, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import nrtool.io.prophesee as prophesee
+
+    monkeypatch.setattr(prophesee, "_TRIG_CAP", 3)  # many refills of the trigger buffer
+    ev = random_events(rng, 3000)
+    trig = [(int(ev[2][i]), i % 2, 1) for i in range(0, 3000, 150)]
+    f = raw_file(tmp_path / "t.raw", "2.0", evt2_words(*ev, triggers=trig))
+    with PropheseeRawRecording(f) as rec:
+        assert_same(read_all(f, chunk_size=400), ev)
+        list(rec.events(chunk_size=400))
+        assert rec.trigger_counts == {"events": len(trig)}
+        assert rec.trigger_ranges["events"] == (trig[0][0], trig[-1][0])
+        assert rec.read_triggers()["t"].tolist() == [t for t, _, _ in trig]
+
+
+def test_raw_header_longer_than_the_first_read(tmp_path: Path, rng: np.random.Generator) -> None:
+    import nrtool.io.prophesee as prophesee
+
+    ev = random_events(rng, 300)
+    pad = "% comment " + "x" * 60 + "\n"
+    extra = pad * (2 * prophesee._FIRST_READ // len(pad))  # ~128 kB of '%' lines
+    f = raw_file(tmp_path / "h.raw", "2.0", evt2_words(*ev), extra=extra)
+    with PropheseeRawRecording(f) as rec:
+        assert rec.data_start > prophesee._FIRST_READ
+        assert rec.header.fields["serial_number"] == "00ab12cd"
+    assert_same(read_all(f), ev)
 
 
 # ------------------------------------------------------------------ DAT
