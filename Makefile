@@ -37,7 +37,7 @@ demo: $(STAMP)  ## the pipeline on bundled data: emulate, inspect, SNN + decoder
 	    --method M1 --preview $(DEMO)/looming_box_m1_preview.mp4 --force
 	$(NRTOOL) inspect $(DEMO)/looming_box_m1.h5
 	$(NRTOOL) snn $(DEMO)/looming_box_m1.h5 -o $(DEMO)/looming_box_snn.h5 --plot $(DEMO)/snn_plots --force
-	$(NRTOOL) replay-trial --scenario 12 --feedback snn --params tuned_task1_v3 --seed 0 \
+	$(NRTOOL) replay-trial --scenario 12 --feedback snn --seed 0 \
 	    -o $(DEMO)/trial_s12_snn --force
 	@echo "demo outputs in $(DEMO)/"
 

@@ -86,8 +86,9 @@ def replay_trial(
         str | None,
         typer.Option(
             "--params",
-            help="Parameter set name (default, tuned_task1, tuned_task1_v2, tuned_task1_v3) "
-            "or TOML file.",
+            help="Parameter set: paper-sim (the validated set, used when omitted), "
+            "spec-defaults (the spec's untuned values), paper-real (the paper's real-robot "
+            "changes), tuned_task1, tuned_task1_v2, tuned_task1_v3, or a TOML file.",
         ),
     ] = None,
     scenarios_file: Annotated[

@@ -20,6 +20,19 @@ resolution, which removes the background's sub-2-px ego-motion edges but keeps a
 obstacle's outline; with the background gone the decoder gain can be high (C_δ 12000, φ_max
 500) and θ low (20). It meets the Task 1 fidelity target (93 % on testing 12–16) at about 3×
 the render cost of the 160×120 sets.
+
+Stable names (registered names never change meaning; a re-tuned set gets a new name and
+becomes the default only after the fidelity protocol has validated it):
+
+- ``paper-sim`` — the set the fidelity protocol validated, today the values of
+  ``tuned_task1_v3``. It is what ``--params`` and a recipe without ``params`` use
+  (:data:`DEFAULT_PARAMS`).
+- ``spec-defaults`` — the spec's untuned values (``algorithms.md`` §11); ``default`` is its
+  older name, kept with the same meaning.
+- ``paper-real`` — ``paper-sim`` with the paper's five real-robot changes (its "Real
+  Experiments" section): K_p 5 → 2, K_d 10 → 5, K_i 0 → 5, δ_y 0.01 → 0.02 m and θ → 45. The
+  paper applied them to its simulation set; nrtool applies the same absolute values to its
+  validated one. For recordings of a real arm and camera, not validated in simulation.
 """
 
 from __future__ import annotations
@@ -32,7 +45,10 @@ from typing import Any
 from nrtool.core.config import apply_overrides, build_config, load_toml
 from nrtool.errors import ConfigError
 
-__all__ = ["PARAMETER_SETS", "ResolvedParams", "load_params", "resolve_params"]
+__all__ = ["DEFAULT_PARAMS", "PARAMETER_SETS", "ResolvedParams", "load_params", "resolve_params"]
+
+#: The set used when ``--params`` (or a recipe's ``params``) is not given.
+DEFAULT_PARAMS = "paper-sim"
 
 #: Named parameter sets (nested, ``--set`` key layout).
 PARAMETER_SETS: dict[str, dict[str, Any]] = {
@@ -54,17 +70,22 @@ PARAMETER_SETS: dict[str, dict[str, Any]] = {
         "decode": {"t_act": 0.3, "pf": {"c_delta": 12000.0, "phi_max": 500.0, "p0": 20.0}},
     },
 }
+PARAMETER_SETS["spec-defaults"] = {}
+PARAMETER_SETS["paper-sim"] = copy.deepcopy(PARAMETER_SETS["tuned_task1_v3"])
+PARAMETER_SETS["paper-real"] = {
+    **copy.deepcopy(PARAMETER_SETS["paper-sim"]),
+    "motion": {"delta_y": 0.02, "pid": {"kp": 2.0, "kd": 5.0, "ki": 5.0}},
+    "emulate": {"theta": 45.0},
+}
 
 
 def load_params(spec: str | Path | None) -> dict[str, Any]:
-    """Return the parameter set named ``spec`` or read from a TOML file (None → ``default``).
+    """Return the parameter set named ``spec`` or read from a TOML file (None → ``paper-sim``).
 
     Raises:
         ConfigError: neither a known name nor a readable TOML file.
     """
-    if spec is None:
-        return {}
-    text = str(spec)
+    text = DEFAULT_PARAMS if spec is None else str(spec)
     if text in PARAMETER_SETS:
         return copy.deepcopy(PARAMETER_SETS[text])
     p = Path(text)
@@ -81,7 +102,7 @@ class ResolvedParams:
     Attributes:
         loop: a :class:`nrtool.sim.loop.LoopConfig`.
         feedback: a :class:`nrtool.experiments.feedback.FeedbackConfig`.
-        source: the parameter-set name or file (``default`` when none was given).
+        source: the parameter-set name or file (:data:`DEFAULT_PARAMS` when none was given).
     """
 
     def __init__(self, loop: Any, feedback: Any, source: str) -> None:
@@ -151,4 +172,4 @@ def resolve_params(
         msg = f"--set {err}"
         raise ConfigError(msg) from None
     _check_emulator(fb)
-    return ResolvedParams(loop, fb, str(params) if params is not None else "default")
+    return ResolvedParams(loop, fb, str(params) if params is not None else DEFAULT_PARAMS)

@@ -5,7 +5,7 @@ A recipe names what to run (``kind``), the stage parameters, the seed and a ``[s
     name = "ablation_decoders"
     kind = "trials"                  # trials | snn | emulate
     seed = 0                         # root seed of every run (unless swept as trial_seed)
-    params = "tuned_task1"           # a named parameter set or a TOML file (like --params)
+    params = "paper-sim"             # a named parameter set or a TOML file (default paper-sim)
 
     [set]                            # stage parameters, keys as in --set (nested or dotted)
     "motion.timeout_s" = 15.0
@@ -201,7 +201,8 @@ class Recipe(StageConfig):
         description: free text (not part of the hash).
         kind: ``trials``, ``snn`` or ``emulate``.
         seed: root seed of every run (``[sweep] trial_seed`` replaces it per run).
-        params: a named parameter set (``default``, ``tuned_task1``) or a TOML file.
+        params: a named parameter set (``paper-sim``, ``spec-defaults``, ``tuned_task1`` …)
+            or a TOML file; None: ``paper-sim`` (:data:`nrtool.experiments.params.DEFAULT_PARAMS`).
         set: stage parameters (keys as ``--set``; nested tables or dotted keys).
         trials: options of kind ``trials``.
         offline: options of kind ``snn``.
@@ -518,12 +519,13 @@ def _resolve_path(recipe: Recipe, text: str, what: str) -> Path:
 
 
 def _context(recipe: Recipe) -> _Context:
-    from nrtool.experiments.params import PARAMETER_SETS, load_params
+    from nrtool.experiments.params import DEFAULT_PARAMS, PARAMETER_SETS, load_params
 
     where = recipe.where()
-    params_path: str | None = None
     digest: str | None = None
-    base: dict[str, Any] = {}
+    # A recipe without ``params`` runs the validated set, named explicitly: the name enters
+    # every run's identity, so a later change of the default can never reuse these runs.
+    params_path: str = DEFAULT_PARAMS
     if recipe.params is not None:
         if recipe.params in PARAMETER_SETS:
             params_path = recipe.params
@@ -531,11 +533,11 @@ def _context(recipe: Recipe) -> _Context:
             p = _resolve_path(recipe, recipe.params, "params")
             params_path = str(p.resolve())
             digest = file_sha256(p)
-        try:
-            base = load_params(params_path)
-        except ConfigError as err:
-            msg = f"{where}: params: {err}"
-            raise RecipeError(msg) from None
+    try:
+        base = load_params(params_path)
+    except ConfigError as err:
+        msg = f"{where}: params: {err}"
+        raise RecipeError(msg) from None
     set_items = flatten(recipe.set)
     fields = set(_OPTION_MODELS[recipe.kind].model_fields)
     axes: list[tuple[str, list[Any]]] = []

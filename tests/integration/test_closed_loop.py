@@ -73,6 +73,19 @@ def test_the_bundled_trial_replays_to_its_metrics(tmp_path):
 
 
 @pytest.mark.slow
+def test_replay_trial_without_params_succeeds_on_scenario_12(tmp_path, cli):
+    # what a new user types first: no --params gives the validated set (issue 10 §2)
+    wins = 0
+    for seed in range(5):
+        code, out, err = cli(["replay-trial", "--scenario", "12", "--feedback", "snn",
+                              "--seed", seed, "-o", tmp_path / str(seed), "--json",
+                              "--no-record"])  # fmt: skip
+        assert code == 0, err
+        wins += json.loads(out)["S"]
+    assert wins >= 4
+
+
+@pytest.mark.slow
 def test_snn_feedback_avoids_in_most_trials_where_the_baseline_never_does():
     # scenario 16 (Task 1, Store, rock): the baseline always collides, SNN feedback
     # succeeds in most trials (20/20 with tuned_task1_v3 in the fidelity run)

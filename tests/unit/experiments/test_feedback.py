@@ -124,10 +124,30 @@ def test_split_overrides_and_resolve_params():
 
 def test_tuned_recipe_matches_the_registered_set():
     for name in PARAMETER_SETS:
-        if name == "default":
+        if not PARAMETER_SETS[name]:  # default / spec-defaults: the spec's values, no file
             continue
         recipe = REPO / "recipes" / f"{name}.toml"
         with recipe.open("rb") as fh:
             assert tomllib.load(fh) == PARAMETER_SETS[name]
         assert load_params(recipe) == PARAMETER_SETS[name]
         resolve_params(recipe)  # validates
+
+
+def test_the_validated_set_is_the_default_and_names_keep_their_meaning():
+    none = resolve_params(None)
+    assert none.source == "paper-sim"
+    assert load_params(None) == PARAMETER_SETS["paper-sim"] == PARAMETER_SETS["tuned_task1_v3"]
+    assert (none.loop.camera.width, none.loop.camera.height) == (320, 240)
+    assert none.feedback.emulate["theta"] == 20.0
+    # the spec's untuned values stay available under both of their names
+    for name in ("spec-defaults", "default"):
+        spec = resolve_params(name)
+        assert spec.source == name
+        assert (spec.loop.camera.width, spec.loop.camera.height) == (160, 120)
+        assert spec.loop.motion.pid.kp == 5.0 and spec.loop.motion.delta_y == 0.01
+    real = resolve_params("paper-real")
+    pid = real.loop.motion.pid
+    assert (pid.kp, pid.kd, pid.ki) == (2.0, 5.0, 5.0)  # the paper's real-robot changes
+    assert real.loop.motion.delta_y == 0.02
+    assert real.feedback.emulate["theta"] == 45.0
+    assert (real.loop.camera.width, real.loop.camera.height) == (320, 240)  # else as paper-sim

@@ -86,7 +86,8 @@ def test_outputs_read_back_and_from_recording_matches(tmp_path, assets):
         assert n_frames == 91  # --video renders every 30 Hz tick of the 3 s trial
         ev = rec.read_events()
         assert len(ev) > 0
-        assert ev.sensor.shape == (120, 160)
+        assert ev.sensor.shape == (240, 320)  # paper-sim (the default) renders at 320×240
+        assert rec.metadata["params_set"] == "paper-sim"
         pres = (
             json.loads(rec.metadata["presentations_t_us"])
             if isinstance(rec.metadata["presentations_t_us"], str)

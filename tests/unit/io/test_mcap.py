@@ -230,6 +230,7 @@ def test_implausible_summary_counts_are_recounted(tmp_path):
         stats.channel_message_counts[cid] = 10**12
         stats.message_count = 10**12
         w.finish()
+
     def streams() -> list[tuple[str, int | None]]:
         with open_recording(path) as rec:
             return [(s.name, s.count) for s in rec.streams]

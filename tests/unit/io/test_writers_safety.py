@@ -192,6 +192,7 @@ def test_create_h5_is_atomic_and_cleans_stale_partials(tmp_path: Path) -> None:
     stale = tmp_path / f".r.h5.{int(dead.stdout)}.partial"
     stale.write_bytes(b"left by a killed writer")
     dest.write_bytes(b"the user's old file")
+
     def fail_half_way() -> None:
         with create_h5(dest, "test") as f:
             f["x"] = np.arange(3)
