@@ -57,7 +57,8 @@ def _row(s: StreamInfo) -> list[str]:
         "-" if s.count is None else f"{s.count:,}",
         str(s.sensor) if s.sensor else "-",
         f"{_fmt_t(s.t_start_us)} … {_fmt_t(s.t_end_us)}",
-        str(s.extra.get("time_source", "-")),
+        # event and frame streams are timed by their own timestamps unless a reader says else
+        str(s.extra.get("time_source", s.kind if s.kind in ("events", "frames") else "-")),
         "-" if dur is None else f"{dur:.3f}",
         rate,
         onoff,
