@@ -11,7 +11,7 @@ STAMP  := $(VENV)/.installed-dev
 DEMO   := reports/runs/demo
 export MPLBACKEND := Agg
 
-.PHONY: setup test test-slow test-all demo lint bench clean
+.PHONY: setup test test-slow test-all demo lint bench hostile clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -52,6 +52,9 @@ bench: $(STAMP)  ## benchmarks (not timed tests): each against a same-run baseli
 	$(NRTOOL) bench ingest
 	$(NRTOOL) bench snn
 	$(NRTOOL) bench trial
+
+hostile: $(STAMP)  ## hostile-input harness (issue 9): every bad input one clean line, capped memory
+	$(PY) benchmarks/hostile.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache

@@ -4,6 +4,15 @@ The root package imports numpy (and pydantic, through the config base) only; eve
 heavy dependency is imported on demand.
 """
 
+import os
+
+# OpenCV and its FFmpeg back end print their own diagnostics to stderr ("moov atom not found",
+# "[ WARN:0@0.018] global cap.cpp …", "ac-tex damaged at 9 6") while nrtool already reports a
+# damaged video as one line. They read these variables once, when cv2 is first imported, so
+# they are set here, before any nrtool module imports cv2; a user's own setting wins.
+os.environ.setdefault("OPENCV_LOG_LEVEL", "OFF")
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+
 from nrtool.core import EventArray, EventImageStack, FrameStream, SensorGeometry
 from nrtool.errors import NrtoolError
 

@@ -112,6 +112,7 @@ class EventChunker:
         self._n_dropped = 0
         self._n_clamped = 0
         self._n_sorted = 0
+        self._n_odd_polarity = 0
         #: True once an event at or after ``stop_us`` was seen: monotone sources may stop reading.
         self.past_stop = False
 
@@ -175,7 +176,9 @@ class EventChunker:
             x: column, any integer dtype, shape (n,).
             y: row, any integer dtype, shape (n,).
             t: int64 µs, shape (n,).
-            p: polarity, uint8 0/1 (other dtypes: any value > 0 is ON), shape (n,).
+            p: polarity, uint8 0/1 (other dtypes: any value > 0 is ON, so ±1 works), shape (n,).
+                A value above 1 is no polarity of any format: it is read as ON and counted in
+                a warning.
         """
         if len(t) == 0:
             return
@@ -185,11 +188,12 @@ class EventChunker:
             x, y, t, p = x[keep], y[keep], t[keep], p[keep]
             if len(t) == 0:
                 return
-        if p.dtype != np.uint8 or int(p.max()) > 1:
-            p = (p > 0).astype(np.uint8)
         inside = self._inside(x, y)
         if inside is not None:
             x, y, t, p = x[inside], y[inside], t[inside], p[inside]
+        if len(p) and (p.dtype != np.uint8 or int(p.max()) > 1):
+            self._n_odd_polarity += int(np.count_nonzero(p > 1))  # of the events kept
+            p = (p > 0).astype(np.uint8)
         a, n = 0, len(t)
         while a < n:
             bx, by, bt, bp = self._buffer()
@@ -286,6 +290,11 @@ class EventChunker:
             warn_reader(f"{where}dropped {self._n_dropped} events outside the {self.sensor} sensor")
         if self._n_sorted:
             warn_reader(f"{where}{self._n_sorted} events out of time order were re-sorted")
+        if self._n_odd_polarity:
+            warn_reader(
+                f"{where}{self._n_odd_polarity} events with a polarity above 1 (expected 0 = OFF "
+                "or 1 = ON) were read as ON"
+            )
         if self._n_clamped:
             warn_reader(
                 f"{where}{self._n_clamped} events stepped back in time across chunks; "

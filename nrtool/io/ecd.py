@@ -138,11 +138,17 @@ def _blocks(
                 f"got {float(xy[k, 0])!r} {float(xy[k, 1])!r}"
             )
             raise ReaderError(msg)
+        bad_p = ~np.isfinite(arr[:, 3])
+        if bool(bad_p.any()):
+            k = int(np.argmax(bad_p))
+            msg = f"{path}: line {first_line + k}: polarity {float(arr[k, 3])!r}, expected 0 or 1"
+            raise ReaderError(msg)
         yield (
             s_to_us(arr[:, 0]),
             arr[:, 1].astype(np.int64),
             arr[:, 2].astype(np.int64),
-            (arr[:, 3] > 0).astype(np.int64),
+            # 0/1 (or ±1); a value above 1 stays above 1 so the chunker counts it in a warning
+            np.clip(np.ceil(arr[:, 3]), -1, 2).astype(np.int64),
         )
 
 

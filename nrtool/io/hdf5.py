@@ -61,7 +61,7 @@ from nrtool.io.base import (
     StreamInfo,
     window_slice,
 )
-from nrtool.io.hdf5_layouts import check_dataset, check_links, int_attr
+from nrtool.io.hdf5_layouts import check_dataset, check_links, damaged_data, int_attr
 
 __all__ = [
     "COMPRESSIONS",
@@ -431,9 +431,14 @@ def write_events_h5(
     events: EventArray,
     frames: FrameStream | None = None,
     attrs: Mapping[str, Any] | None = None,
+    *,
+    compression: str | None = "blosc-lz4",
 ) -> Path:
-    """Write one event array (and optional frames) to nrtool's HDF5 format; return the path."""
-    with Hdf5EventWriter(path, events.sensor, attrs) as w:
+    """Write one event array (and optional frames) to nrtool's HDF5 format; return the path.
+
+    ``compression`` names the column filter (:data:`COMPRESSIONS`).
+    """
+    with Hdf5EventWriter(path, events.sensor, attrs, compression=compression) as w:
         for i in range(0, len(events), DEFAULT_CHUNK_EVENTS):
             w.write_events(events[i : i + DEFAULT_CHUNK_EVENTS])
         if frames is not None:
@@ -557,48 +562,49 @@ class NrtoolHdf5Recording(Recording):
     def streams(self) -> list[StreamInfo]:
         """``events`` and, when present, ``frames``."""
         if self._streams is None:
-            g = self._h5["events"]
-            n = self._n
-            t = g["t"]
-            n_on = self._n_on
-            if n_on is None:
-                n_on = int(
-                    sum(
-                        np.count_nonzero(g["p"][i : i + _CHUNK * 16])
-                        for i in range(0, n, _CHUNK * 16)
-                    )
-                )
-            s = [
-                StreamInfo(
-                    "events",
-                    "events",
-                    count=n,
-                    sensor=self.sensor,
-                    t_start_us=int(t[0]) if n else None,
-                    t_end_us=int(t[n - 1]) if n else None,
-                    n_on=int(n_on),
-                    n_off=n - int(n_on),
-                    msg_type="nrtool-events",
-                )
-            ]
-            if "frames" in self._h5:
-                fg = self._h5["frames"]
-                ft = fg["t"]
-                nf = int(ft.shape[0])
-                shp = fg["data"].shape
-                s.append(
-                    StreamInfo(
-                        "frames",
-                        "frames",
-                        count=nf,
-                        sensor=SensorGeometry(int(shp[2]), int(shp[1])),
-                        t_start_us=int(ft[0]) if nf else None,
-                        t_end_us=int(ft[nf - 1]) if nf else None,
-                        msg_type=f"uint8 {_decode_attr(fg.attrs.get('color', 'bgr'))}",
-                    )
-                )
-            self._streams = s
+            with damaged_data(self.path, "events/t, events/p or frames"):
+                self._streams = self._read_streams()
         return self._streams
+
+    def _read_streams(self) -> list[StreamInfo]:
+        g = self._h5["events"]
+        n = self._n
+        t = g["t"]
+        n_on = self._n_on
+        if n_on is None:
+            n_on = int(
+                sum(np.count_nonzero(g["p"][i : i + _CHUNK * 16]) for i in range(0, n, _CHUNK * 16))
+            )
+        s = [
+            StreamInfo(
+                "events",
+                "events",
+                count=n,
+                sensor=self.sensor,
+                t_start_us=int(t[0]) if n else None,
+                t_end_us=int(t[n - 1]) if n else None,
+                n_on=int(n_on),
+                n_off=n - int(n_on),
+                msg_type="nrtool-events",
+            )
+        ]
+        if "frames" in self._h5:
+            fg = self._h5["frames"]
+            ft = fg["t"]
+            nf = int(ft.shape[0])
+            shp = fg["data"].shape
+            s.append(
+                StreamInfo(
+                    "frames",
+                    "frames",
+                    count=nf,
+                    sensor=SensorGeometry(int(shp[2]), int(shp[1])),
+                    t_start_us=int(ft[0]) if nf else None,
+                    t_end_us=int(ft[nf - 1]) if nf else None,
+                    msg_type=f"uint8 {_decode_attr(fg.attrs.get('color', 'bgr'))}",
+                )
+            )
+        return s
 
     def _ms_index(self) -> Any:
         """The ``ms_to_idx`` dataset when it is usable, else None (warned once, on first use).
@@ -696,18 +702,16 @@ class NrtoolHdf5Recording(Recording):
         self, info: StreamInfo, start_us: int | None, stop_us: int | None, chunk_size: int
     ) -> Iterator[EventArray]:
         g = self._h5["events"]
-        i0, i1 = self._event_range(start_us, stop_us)
+        with damaged_data(self.path, "events/t or events/ms_to_idx"):
+            i0, i1 = self._event_range(start_us, stop_us)
         # The chunker keeps chunks bounded and time-ordered (re-sorting, with a warning, a file
         # whose t decreases) and applies the window to such files too.
         ch = EventChunker(self.sensor, chunk_size, start_us, stop_us, str(self.path))
         step = max(1, min(max(chunk_size, _CHUNK), DEFAULT_CHUNK_EVENTS))
         for a in range(i0, i1, step):
             b = min(a + step, i1)
-            try:
+            with damaged_data(self.path, f"events {a}..{b}"):
                 cols = [np.asarray(g[name][a:b]) for name, _ in _COLUMNS]
-            except OSError as err:
-                msg = f"{self.path}: cannot read events {a}..{b}: {err}"
-                raise ReaderError(msg) from err
             self._check_values(cols, a)
             yield from ch.push(cols[0], cols[1], cols[2], cols[3])
         yield from ch.finish()
@@ -735,12 +739,15 @@ class NrtoolHdf5Recording(Recording):
         self, info: StreamInfo, start_us: int | None, stop_us: int | None, chunk_size: int
     ) -> Iterator[FrameStream]:
         fg = self._h5["frames"]
-        t_all = fg["t"][:]
+        with damaged_data(self.path, "frames/t"):
+            t_all = fg["t"][:]
         sl = window_slice(t_all, start_us, stop_us)
         color: ColorOrder = _decode_attr(fg.attrs.get("color", "bgr"))
         for a in range(sl.start, sl.stop, chunk_size):
             b = min(a + chunk_size, sl.stop)
-            yield FrameStream(fg["data"][a:b], t_all[a:b], color)
+            with damaged_data(self.path, f"frames {a}..{b}"):
+                block = fg["data"][a:b]
+            yield FrameStream(block, t_all[a:b], color)
 
     def close(self) -> None:
         """Close the HDF5 file."""

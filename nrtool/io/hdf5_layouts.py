@@ -30,6 +30,7 @@ any file is opened, so its filters (Blosc, Blosc2, Zstd, LZ4, bitshuffle, …) a
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -51,6 +52,7 @@ __all__ = [
     "MvsecSequenceRecording",
     "check_dataset",
     "check_links",
+    "damaged_data",
     "detect_layout",
     "int_attr",
 ]
@@ -73,18 +75,40 @@ def _h5py() -> Any:
 
 
 def _read(ds: Any, sl: Any, path: Path) -> NDArray[Any]:
-    try:
+    with damaged_data(path, f"{ds.name}[{sl}]"):
         return np.asarray(ds[sl])
-    except OSError as err:
-        text = str(err)
-        if "filter" in text.lower() or "plugin" in text.lower():
+
+
+#: HDF5's words for a filter that is not installed (as opposed to one that fails on bad data)
+_MISSING_FILTER = ("can't open directory", "not registered", "required filter", "plugin")
+
+
+@contextlib.contextmanager
+def damaged_data(path: Path, what: str) -> Iterator[None]:
+    """Turn an HDF5 read failure inside the block into one :class:`ReaderError` line.
+
+    h5py raises ``OSError`` for unreadable data (damaged compressed chunks: "filter returned
+    failure during read", bad B-tree signatures) and ``RuntimeError`` for damaged metadata
+    (object headers, link tables); neither names the file. A filter that is not installed gets
+    its own message, because its fix is an installation, not a new file.
+
+    Args:
+        path: the input file, for the message.
+        what: what was being read (``"events 0..65536"``, ``"frames/t"``).
+    """
+    try:
+        yield
+    except (OSError, RuntimeError) as err:
+        text = str(err).strip()
+        first = text.splitlines()[0] if text else type(err).__name__
+        if any(m in text.lower() for m in _MISSING_FILTER):
             msg = (
-                f"{path}: dataset {ds.name} uses an HDF5 compression filter that is not "
-                "available to this HDF5 installation (reinstall nrtool to restore hdf5plugin)"
+                f"{path}: {what} uses an HDF5 compression filter that is not available to this "
+                "HDF5 installation (reinstall nrtool to restore hdf5plugin)"
             )
         else:
-            msg = f"{path}: cannot read {ds.name}[{sl}]: {text.splitlines()[0] if text else err}"
-        raise ReaderError(msg) from None
+            msg = f"{path}: cannot read {what}: damaged HDF5 data ({first})"
+        raise ReaderError(msg) from err
 
 
 def check_links(h5: Any, path: Path) -> None:
@@ -108,7 +132,8 @@ def check_links(h5: Any, path: Path) -> None:
             return True
         return None
 
-    h5.visititems_links(visit)
+    with damaged_data(path, "the link table"):
+        h5.visititems_links(visit)
     if found:
         name, link = found[0]
         msg = (
@@ -160,12 +185,13 @@ def check_dataset(
     declared = int(np.prod(ds.shape, dtype=object)) * int(ds.dtype.itemsize)
     if declared == 0:
         return ds
-    stored = int(ds.id.get_storage_size())
+    with damaged_data(path, f"the storage of dataset {name}"):
+        stored = int(ds.id.get_storage_size())
+        have = int(ds.id.get_num_chunks()) if ds.chunks is not None else 0
     if ds.chunks is not None:
         need = 1
         for size, c in zip(ds.shape, ds.chunks, strict=True):
             need *= -(-int(size) // int(c))
-        have = int(ds.id.get_num_chunks())
         if have < need:
             msg = (
                 f"{path}: dataset {name} declares {ds.shape[0]} rows but only {have} of its "

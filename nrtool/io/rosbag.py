@@ -130,6 +130,33 @@ def mark_piece(rec: Recording, p: Path) -> Recording:
     return rec
 
 
+def ros1_records_fit(path: Path) -> bool:
+    """Whether every top-level record of the ROS1 bag ``path`` lies inside the file.
+
+    A record is a uint32 header length, the header, a uint32 data length and the data; this
+    walks the lengths only (a seek per record, no payload read), so it costs a few ms even for
+    large bags.
+    """
+    size = path.stat().st_size
+    with path.open("rb") as fh:
+        pos = len(ROSBAG1_MAGIC)
+        while pos < size:
+            fh.seek(pos)
+            raw = fh.read(4)
+            if len(raw) < 4:
+                return False
+            (hl,) = struct.unpack("<I", raw)
+            pos += 4 + hl
+            if pos + 4 > size:
+                return False
+            fh.seek(pos)
+            (dl,) = struct.unpack("<I", fh.read(4))
+            pos += 4 + dl
+            if pos > size:
+                return False
+    return True
+
+
 def open_rosbag(path: str | Path) -> Recording:
     """Open a ROS1 bag file, a ROS2 bag directory, its ``metadata.yaml`` or a bare ``.db3``.
 
@@ -149,6 +176,11 @@ def open_rosbag(path: str | Path) -> Recording:
             head = fh.read(16)
         if head.startswith(ROSBAG1_MAGIC):
             try:
+                if not ros1_records_fit(p):
+                    # rosbags trusts record lengths and would allocate what a damaged or
+                    # crafted length says (4 GiB from 4 bytes); the scan stops at the damage.
+                    msg = f"{p}: a record length points past the end of the file"
+                    raise ReaderError(msg)  # noqa: TRY301 - handled just below, as rosbags'
                 return RosbagRecording(p)
             except ReaderError as err:
                 # Unindexed or cut bag: read its complete records sequentially.

@@ -407,3 +407,14 @@ def test_ecd_sparse_timestamps_read_in_bounded_time(tmp_path, run_capped, gap_s)
             assert int(ev.t[-1]) == round(gap_s * 1e6)
             # time windows still work without the index (binary search on t)
             assert len(rec.read_events(start_us=2_000_000, stop_us=int(gap_s * 1e6))) == 1001
+
+
+def test_ecd_polarity_values_other_than_0_or_1(tmp_path):
+    # 7 is no polarity: read as ON with a counted warning; -1 (a ±1 convention) is OFF
+    odd = _ecd(tmp_path, ["0.001 1 2 1", "0.002 3 4 7", "0.003 5 6 0", "0.004 5 6 -1"])
+    with (
+        pytest.warns(ReaderWarning, match=r"1 events with a polarity above 1"),
+        open_recording(odd) as rec,
+    ):
+        ev = rec.read_events()
+    assert ev.p.tolist() == [1, 1, 0, 0]

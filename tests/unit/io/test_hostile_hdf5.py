@@ -405,7 +405,10 @@ def test_chunker_polarity_over_one_and_negative_coordinates() -> None:
     t = np.arange(4, dtype=np.int64)
     x = np.array([-1, 0, 1, 2], np.int64)
     ch = EventChunker(SENSOR, 100, source="s")
-    with pytest.warns(ReaderWarning, match="dropped 1 events"):
+    with (
+        pytest.warns(ReaderWarning, match="dropped 1 events"),
+        pytest.warns(ReaderWarning, match="1 events with a polarity above 1"),  # the kept 7
+    ):
         out = [*ch.push(x, x, t, np.array([7, 0, 1, 7], np.uint8)), *ch.finish()]
     assert out[0].p.tolist() == [0, 1, 1] and out[0].x.tolist() == [0, 1, 2]
 
@@ -426,3 +429,39 @@ def test_event_utils_frames_out_of_order_warn(tmp_path: Path) -> None:
         rec = open_recording(p)
     with rec:
         assert rec.read_frames().t.tolist() == [100_000, 200_000, 300_000]
+
+
+# ----------------------------------------------------------------- damaged bytes, not crafted
+
+
+def _damage_chunk(path: Path, dataset: str, fill: bytes) -> None:
+    """Overwrite the middle of the first stored chunk of ``dataset`` with ``fill`` bytes."""
+    with h5py.File(path) as h5:
+        info = h5[dataset].id.get_chunk_info(0)
+    with path.open("r+b") as fh:
+        fh.seek(info.byte_offset + info.size // 3)
+        fh.write(fill * (info.size // 3))
+
+
+@pytest.mark.parametrize("fill", [b"\x00", b"\xff", b"\x5a"], ids=["zeros", "ones", "noise"])
+def test_damaged_compressed_chunk_is_one_line_naming_the_file(
+    tmp_path: Path, fill: bytes, cli: Any
+) -> None:
+    # flipped bytes inside a gzip chunk: HDF5 says "filter returned failure during read",
+    # with no file name; nrtool names the file and what it was reading (harness case
+    # hdf5.flip-body-1 / zero-range / ff-range)
+    p = tmp_path / "d.h5"
+    write_events_h5(p, _events(), compression="gzip")
+    _damage_chunk(p, "events/t", fill)
+    for args in (("inspect", p), ("convert", p, "-o", tmp_path / "o.h5", "-q")):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ReaderWarning)
+            code, _, err = cli(*args)
+        lines = [ln for ln in err.splitlines() if ln.startswith("error:")]
+        if code == 0:  # the damaged chunk was not needed (inspect reads t[0] and t[-1] only)
+            assert not lines
+            continue
+        assert code == 1, err
+        assert len(lines) == 1 and "d.h5" in lines[0], err
+        assert "Traceback" not in err
+    assert not list(tmp_path.glob(".*partial"))

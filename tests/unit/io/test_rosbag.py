@@ -313,3 +313,41 @@ def test_sensor_from_data_when_messages_have_no_size(tmp_path, rng):
         ev = rec.read_events()
     assert ev.sensor.width == int(want[0].max()) + 1
     assert len(ev) == len(want[0])
+
+
+@pytest.mark.parametrize("offset", [13, "last"], ids=["bag-header", "last-record"])
+def test_ros1_record_length_past_the_end_is_one_line_in_bounded_memory(
+    tmp_path, rng, run_capped, offset
+):
+    # a uint32 record length of 0xFFFFFFF0: rosbags would allocate 4 GiB for it (issue 9 §4);
+    # nrtool checks every record length against the file size first and scans what is intact
+    ts = _store(ros1=True)
+    ev_msgs, _ = _msgs(ts, "dvs_msgs", rng)
+    path = tmp_path / "dvs.bag"
+    with Writer1(path) as w:
+        ce = w.add_connection("/dvs/events", "dvs_msgs/msg/EventArray", typestore=ts)
+        for t_ns, m in ev_msgs:
+            w.write(ce, t_ns, ts.serialize_ros1(m, "dvs_msgs/msg/EventArray"))
+    data = bytearray(path.read_bytes())
+    pos = 13
+    if offset == "last":  # walk to the last top-level record (the index at the end)
+        last = pos
+        while pos < len(data):
+            last = pos
+            hl = int.from_bytes(data[pos : pos + 4], "little")
+            dl = int.from_bytes(data[pos + 4 + hl : pos + 8 + hl], "little")
+            pos += 8 + hl + dl
+        pos = last
+    data[pos : pos + 4] = (0xFFFFFFF0).to_bytes(4, "little")
+    path.write_bytes(bytes(data))
+    from nrtool.io.rosbag import ros1_records_fit
+
+    assert not ros1_records_fit(path)
+    for argv in (["inspect", path], ["convert", path, "-o", tmp_path / "o.h5", "-q"]):
+        res = run_capped(argv=argv, timeout=120)
+        assert "Traceback" not in res.stderr and "MemoryError" not in res.stderr, res.stderr
+        errors = [ln for ln in res.stderr.splitlines() if ln.startswith("error:")]
+        if res.returncode:
+            assert res.returncode == 1 and len(errors) == 1 and "dvs.bag" in errors[0]
+        else:  # the records before the damage were read, with a warning naming the file
+            assert "warning:" in res.stderr and "dvs.bag" in res.stderr
