@@ -43,15 +43,9 @@ class Out:
 
 
 def _kind(mode: int) -> str:
-    for test, name in (
-        (stat.S_ISFIFO, "a FIFO (named pipe)"),
-        (stat.S_ISCHR, "a character device"),
-        (stat.S_ISBLK, "a block device"),
-        (stat.S_ISSOCK, "a socket"),
-    ):
-        if test(mode):
-            return name
-    return "not a regular file"
+    from nrtool.io.detect import non_regular_kind
+
+    return non_regular_kind(mode) or "not a regular file"
 
 
 def _same(a: Path, b: Path) -> bool:

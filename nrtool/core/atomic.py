@@ -13,7 +13,11 @@ from __future__ import annotations
 import contextlib
 import os
 import re
+from collections.abc import Callable
 from pathlib import Path
+from typing import IO
+
+from nrtool.errors import WriterError
 
 __all__ = [
     "partial_name",
@@ -21,6 +25,7 @@ __all__ = [
     "pid_alive",
     "remove_stale_partials",
     "remove_stale_partials_of",
+    "write_atomic",
 ]
 
 #: ``.NAME.PID.tmp``, ``.NAME.PID.NS.tmp``, ``.STEM.PID.tmp.png``, ``.NAME.PID.partial[.EXT]``
@@ -132,3 +137,27 @@ def remove_stale_partials_of(path: str | Path) -> list[Path]:
             q.unlink()
             removed.append(q)
     return removed
+
+
+def write_atomic(path: str | Path, write: Callable[[IO[bytes]], object]) -> Path:
+    """Write ``path`` through ``write(binary file)`` under its partial name, then rename it.
+
+    The folder is created if needed. A failure of any kind removes the partial and leaves an
+    existing ``path`` untouched; an ``OSError`` (a full disk …) becomes one line naming ``path``.
+
+    Raises:
+        WriterError: the file cannot be written.
+    """
+    dest = Path(path)
+    tmp = partial_name(dest)
+    try:
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        with tmp.open("wb") as fh:
+            write(fh)
+        tmp.replace(dest)
+    except OSError as err:
+        msg = f"{dest}: cannot write: {err.strerror or err}"
+        raise WriterError(msg) from err
+    finally:
+        tmp.unlink(missing_ok=True)
+    return dest

@@ -23,11 +23,9 @@ a run killed half-way leaves nothing behind once it is resumed.
 from __future__ import annotations
 
 import json
-import os
 import platform as _platform
 import subprocess
 import sys
-import time
 from datetime import UTC, datetime
 from functools import cache
 from pathlib import Path
@@ -40,8 +38,9 @@ from nrtool.core.atomic import (  # re-exported: the run directory's cleanup
     partial_owner,
     pid_alive,
     remove_stale_partials,
+    write_atomic,
 )
-from nrtool.errors import ReaderError, WriterError
+from nrtool.errors import ReaderError
 
 __all__ = [
     "MANIFEST",
@@ -222,17 +221,7 @@ def write_json_atomic(path: Path, obj: Any) -> Path:
         WriterError: the file cannot be written (no space, no permission …); names ``path``.
     """
     text = json.dumps(obj, indent=2, sort_keys=True, default=_default) + "\n"
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{time.monotonic_ns()}.tmp")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp.write_text(text)
-        tmp.replace(path)
-    except OSError as err:
-        msg = f"{path}: cannot write: {err.strerror or err}"
-        raise WriterError(msg) from err
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+    return write_atomic(path, lambda fh: fh.write(text.encode()))
 
 
 def _default(o: object) -> Any:

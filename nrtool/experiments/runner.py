@@ -57,6 +57,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from nrtool.core.atomic import write_atomic
 from nrtool.errors import NrtoolError, ReaderError, RecipeError, WriterError
 from nrtool.experiments.manifest import (
     MANIFEST,
@@ -519,16 +520,7 @@ def _write_atomic(path: Path, write: Callable[[Any], object]) -> None:
     Raises:
         WriterError: the file cannot be written (a full disk …); names ``path``.
     """
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with tmp.open("wb") as fh:
-            write(fh)
-        tmp.replace(path)
-    except OSError as err:
-        msg = f"{path}: cannot write: {err.strerror or err}"
-        raise WriterError(msg) from err
-    finally:
-        tmp.unlink(missing_ok=True)
+    write_atomic(path, write)
 
 
 def _stage_totals(compute: Mapping[str, Any]) -> dict[str, float]:

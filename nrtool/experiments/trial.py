@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from nrtool.core.atomic import write_atomic
 from nrtool.core.registry import Registry
 from nrtool.core.trajectory import Trajectory
 from nrtool.errors import ReaderError, WriterError
@@ -244,15 +245,7 @@ def write_json(path: Path, obj: Mapping[str, Any]) -> None:
         WriterError: the file cannot be written (a full disk …); names ``path``.
     """
     text = json.dumps(obj, indent=2, sort_keys=True, default=_json_default) + "\n"
-    tmp = _tmp(path)
-    try:
-        tmp.write_text(text)
-        tmp.replace(path)
-    except OSError as err:
-        msg = f"{path}: cannot write: {err.strerror or err}"
-        raise WriterError(msg) from err
-    finally:
-        tmp.unlink(missing_ok=True)
+    write_atomic(path, lambda fh: fh.write(text.encode()))
 
 
 def _json_default(o: object) -> Any:

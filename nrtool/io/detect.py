@@ -55,6 +55,7 @@ __all__ = [
     "detect_format",
     "ecd_events_file",
     "esim_images_dir",
+    "non_regular_kind",
     "parse_percent_header",
 ]
 
@@ -78,7 +79,7 @@ _PERCENT_HEAD = 64 << 10
 _AEDAT_READ = ("1.0", "2.0", "3.1", "4.0")
 
 
-def _not_regular(path: Path, mode: int) -> str | None:
+def non_regular_kind(mode: int) -> str | None:
     """Name the kind of a non-regular file (None for a regular file)."""
     if stat.S_ISREG(mode):
         return None
@@ -94,7 +95,7 @@ def _not_regular(path: Path, mode: int) -> str | None:
 
 
 def _refuse_special(path: Path, mode: int) -> None:
-    kind = _not_regular(path, mode)
+    kind = non_regular_kind(mode)
     if kind is not None:
         msg = (
             f"{path}: not a regular file ({kind}); expected a recording file or directory "

@@ -338,7 +338,7 @@ def _enospc(*_: Any, **__: Any) -> Any:
 def test_json_writers_name_their_file_on_a_full_disk(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr(Path, "write_text", _enospc)
+    monkeypatch.setattr(Path, "replace", _enospc)  # the disk fills as the file is finished
     target = tmp_path / "manifest.json"
     with pytest.raises(WriterError, match=rf"^{target}: cannot write: No space left on device"):
         mf.write_json_atomic(target, {"a": 1})
@@ -374,3 +374,11 @@ def test_recipe_compression_reaches_the_events_file(tmp_path: Path, cli: Any) ->
     (events,) = (tmp_path / "o").glob("*/events.h5")
     with h5py.File(events) as f:
         assert f["events/x"].compression == "gzip"
+
+
+def test_json_written_on_a_really_full_disk_names_its_file(tiny_disk: Path, fill_disk: Any) -> None:
+    fill_disk(tiny_disk, 0)
+    target = tiny_disk / "manifest.json"
+    with pytest.raises(WriterError, match=rf"^{target}: cannot write: No space left on device"):
+        mf.write_json_atomic(target, {"a": "x" * 100_000})
+    assert sorted(p.name for p in tiny_disk.iterdir()) == ["filler.bin"]  # no partial left
