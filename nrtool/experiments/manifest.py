@@ -22,7 +22,9 @@ a run killed half-way leaves nothing behind once it is resumed.
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import platform as _platform
 import subprocess
 import sys
@@ -49,6 +51,7 @@ __all__ = [
     "RENDERER",
     "RunManifest",
     "git_revision",
+    "machine_info",
     "now_utc",
     "package_versions",
     "partial_owner",
@@ -103,6 +106,28 @@ def package_versions() -> dict[str, str | None]:
 
 
 @cache
+def machine_info() -> dict[str, Any]:
+    """CPU model, logical cores and those this process may use, machine architecture.
+
+    Timings in a manifest mean little without the machine they were measured on; the CPU model
+    comes from ``/proc/cpuinfo`` where it exists (Linux), else ``platform.processor()``.
+    """
+    cpu = _platform.processor() or None
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text(errors="replace").splitlines():
+            if line.lower().startswith(("model name", "hardware", "cpu model")):
+                cpu = line.split(":", 1)[1].strip() or cpu
+                break
+    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "usable_cores": usable,
+        "arch": _platform.machine(),
+    }
+
+
+@cache
 def git_revision() -> dict[str, Any] | None:
     """``{"commit", "dirty"}`` of the git checkout nrtool runs from, or None."""
     root = Path(__file__).resolve().parents[2]
@@ -150,6 +175,7 @@ class RunManifest(BaseModel):
         python: Python version.
         platform: ``platform.platform()``.
         host: host name.
+        machine: CPU model, cores, usable cores, architecture (:func:`machine_info`).
         packages: package versions.
         renderer: the renderer of closed-loop trials (None for other kinds).
         engine: ``local`` or ``ray``; jobs: worker count.
@@ -183,6 +209,7 @@ class RunManifest(BaseModel):
     python: str = Field(default_factory=lambda: sys.version.split()[0])
     platform: str = Field(default_factory=_platform.platform)
     host: str = Field(default_factory=_platform.node)
+    machine: dict[str, Any] | None = Field(default_factory=machine_info)
     packages: dict[str, str | None] = Field(default_factory=package_versions)
     renderer: str | None = None
     engine: str | None = None
@@ -257,6 +284,8 @@ def read_manifest(path: Path) -> RunManifest:
     if not isinstance(data, dict) or data.get("format") != MANIFEST_FORMAT:
         msg = f"{p}: not an nrtool run manifest (format {MANIFEST_FORMAT!r} expected)"
         raise ReaderError(msg)
+    # a manifest written before ``machine`` existed must not describe the machine reading it
+    data.setdefault("machine", None)
     try:
         return RunManifest.model_validate(data)
     except ValidationError as err:

@@ -5,6 +5,7 @@ their file on a full disk."""
 from __future__ import annotations
 
 import errno
+import json
 import os
 import signal
 import subprocess
@@ -382,3 +383,12 @@ def test_json_written_on_a_really_full_disk_names_its_file(tiny_disk: Path, fill
     with pytest.raises(WriterError, match=rf"^{target}: cannot write: No space left on device"):
         mf.write_json_atomic(target, {"a": "x" * 100_000})
     assert sorted(p.name for p in tiny_disk.iterdir()) == ["filler.bin"]  # no partial left
+
+
+def test_an_old_manifest_read_back_does_not_describe_the_reading_machine(tmp_path: Path) -> None:
+    m = mf.RunManifest(scope="run", recipe_name="r", recipe_hash="0" * 16, kind="emulate")
+    assert m.machine is not None and m.machine["cores"] >= 1  # written: this machine
+    doc = m.model_dump(mode="json")
+    del doc["machine"]  # as written by nrtool before the field existed
+    (tmp_path / "manifest.json").write_text(json.dumps(doc))
+    assert mf.read_manifest(tmp_path).machine is None

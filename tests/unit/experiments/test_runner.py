@@ -51,6 +51,12 @@ def test_layout_manifest_and_metrics(tmp_path: Path) -> None:
         assert man["inputs"] == {str(CLIP.resolve()): spec.inputs[str(CLIP.resolve())]}
         assert len(next(iter(man["inputs"].values()))) == 64
         assert man["packages"]["numpy"]
+        # timings trace to their machine (issue 10 §1): CPU model, cores, architecture
+        assert man["machine"]["cores"] >= 1 and man["machine"]["arch"]
+        assert man["machine"]["usable_cores"] <= man["machine"]["cores"]
+        assert {"numpy", "torch", "pybullet", "numba", "opencv-python-headless"} <= set(
+            man["packages"]
+        )
         assert man["params"]["axes"]["emulate.theta"] == spec.axes["emulate.theta"]
         assert man["stage_wall_s"]["emulate"] >= 0
         doc = json.loads((d / "metrics.json").read_text())
