@@ -27,6 +27,16 @@ RecipeArg = Annotated[
 ]
 
 
+QuickOpt = Annotated[
+    bool,
+    typer.Option(
+        "--quick",
+        help="The recipe's quick variant: its [quick] items first (1-2 trials per cell), "
+        "named <name>_quick. Same as --set quick=true.",
+    ),
+]
+
+
 def _axes_text(spec: RunSpec) -> str:
     return " ".join(f"{k}={v}" for k, v in spec.axes.items()) or "-"
 
@@ -120,6 +130,7 @@ def run_cmd(
         bool, typer.Option("--dry-run", help="List the expanded runs; run nothing.")
     ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    quick: QuickOpt = False,
 ) -> None:
     """Run a recipe: every run of its sweep into a resumable, content-addressed directory.
 
@@ -137,7 +148,7 @@ def run_cmd(
 
     check_paths({"RECIPE": recipe}, [Out("-o", output, folder=True)], force=None)
     check_engine(engine, jobs)
-    rec = load_recipe(recipe, set_ or [])
+    rec = load_recipe(recipe, set_ or [], quick=quick)
     if dry_run:
         _dry_run(plan_recipe(rec, output))
         return
@@ -170,14 +181,14 @@ def run_cmd(
         raise NrtoolError(msg)
 
 
-def validate_cmd(recipe: RecipeArg, set_: SetOpt = None) -> None:
+def validate_cmd(recipe: RecipeArg, set_: SetOpt = None, quick: QuickOpt = False) -> None:
     """Validate a recipe and every stage parameter it names; print the number of runs."""
     from nrtool.cli._paths import check_paths
     from nrtool.experiments.recipe import expand_recipe, load_recipe, recipe_hash
 
     check_paths({"RECIPE": recipe}, [], force=None)
 
-    rec = load_recipe(recipe, set_ or [])
+    rec = load_recipe(recipe, set_ or [], quick=quick)
     runs = expand_recipe(rec)
     console().print(
         f"{recipe}: valid; kind {rec.kind}, {len(runs)} runs, hash {recipe_hash(rec)}",

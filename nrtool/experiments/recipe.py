@@ -35,6 +35,21 @@ Kinds and their option tables:
   method per run: stage parameters ``method`` and ``emulate.*`` (the method's own config, e.g.
   ``"emulate.theta" = [20, 28, 36]``).
 
+``[variants]`` names variants of a run, each a table of option fields, stage parameters and
+per-variant sweep axes; they form one more sweep axis, ``variant`` (outermost unless
+``[sweep] variant`` lists them elsewhere or picks some)::
+
+    [variants.baseline]              # the paper's 30 baseline trials
+    feedback = "none"
+    trial_seed = "0..29"             # replaces the trial_seed axis for this variant
+    [variants.M2]
+    method = "m2"
+    "emulate.theta" = 19.0           # a stage parameter of this variant only
+
+``[quick]`` holds ``--set`` items (dotted keys) that ``nrtool run --quick`` (or
+``--set quick=true``) applies first: the same recipe with 1–2 trials per cell, under the name
+``<name>_quick`` (so its runs never mix with the full ones). The table is not part of the hash.
+
 A ``[sweep]`` key is either a field of the kind's option table (``scenario``, ``feedback``,
 ``input`` …), ``trial_seed`` (the run's root seed) or a dotted stage parameter. A value is a
 list, an inclusive integer range ``"a..b"`` or a scalar (one value). Runs are the Cartesian
@@ -102,6 +117,7 @@ _FEEDBACK_KEYS = ("method", "emulate", "snn", "decode")
 _RANGE_RE = re.compile(r"^\s*(-?\d+)\s*\.\.\s*(-?\d+)\s*$")
 _MAX_RUNS = 100_000
 SEED_AXIS = "trial_seed"
+VARIANT_AXIS = "variant"
 
 
 class TrialsOptions(StageConfig):
@@ -208,6 +224,8 @@ class Recipe(StageConfig):
         offline: options of kind ``snn``.
         emulation: options of kind ``emulate``.
         sweep: grid axes (dotted key → list, ``"a..b"`` range or scalar).
+        variants: named variants (module docstring): the ``variant`` axis.
+        quick: ``--set`` items of the quick variant (``nrtool run --quick``; not hashed).
         source: the file the recipe came from (set by :func:`load_recipe`; not in the hash).
     """
 
@@ -221,7 +239,18 @@ class Recipe(StageConfig):
     offline: OfflineOptions | None = None
     emulation: EmulationOptions | None = None
     sweep: dict[str, Any] = Field(default_factory=dict)
+    variants: dict[str, dict[str, Any]] = Field(default_factory=dict)
+    quick: dict[str, Any] = Field(default_factory=dict)
     source: str | None = Field(None, exclude=True)
+
+    @field_validator("variants")
+    @classmethod
+    def _variant_names(cls, v: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+        for name in v:
+            if not re.match(r"^[A-Za-z0-9][A-Za-z0-9._-]*$", name) or len(name) > 40:
+                msg = f"variant name {name!r}: use letters, digits and ._- (at most 40)"
+                raise ValueError(msg)
+        return v
 
     @property
     def base_dir(self) -> Path:
@@ -454,6 +483,11 @@ def apply_recipe_overrides(data: Mapping[str, Any], overrides: Iterable[str]) ->
                 msg = f"--set {item!r}: give a stage parameter, e.g. set.decode.t_act=0.4"
                 raise ConfigError(msg)
         dotted = ".".join(keys)
+        if dotted == VARIANT_AXIS:
+            # pick variants: the axis keeps its name and lists only these
+            sweep_flat[VARIANT_AXIS] = value if isinstance(value, list) else [value]
+            out["sweep"] = sweep_flat
+            continue
         if dotted == SEED_AXIS:
             out["seed"] = value
         elif len(keys) == 1 and keys[0] in fields:
@@ -468,8 +502,34 @@ def apply_recipe_overrides(data: Mapping[str, Any], overrides: Iterable[str]) ->
     return out
 
 
-def load_recipe(path: str | Path, overrides: Iterable[str] = ()) -> Recipe:
+QUICK_SUFFIX = "_quick"
+
+
+def quick_items(data: Mapping[str, Any], where: str = "recipe") -> list[str]:
+    """The ``--set`` items of a recipe's ``[quick]`` table (flattened, dotted keys).
+
+    Raises:
+        RecipeError: the recipe has no ``[quick]`` table.
+    """
+    table = data.get("quick")
+    if not isinstance(table, Mapping) or not table:
+        msg = f"{where}: --quick: this recipe has no [quick] table"
+        raise RecipeError(msg)
+    return [_override(k, v) for k, v in flatten(table).items()]
+
+
+def _is_quick(item: str) -> bool:
+    key, sep, value = item.partition("=")
+    return bool(sep) and key.strip() == "quick" and value.strip().lower() in ("true", "1")
+
+
+def load_recipe(path: str | Path, overrides: Iterable[str] = (), *, quick: bool = False) -> Recipe:
     """Read a recipe TOML file, apply ``--set`` items and validate it (not its parameters).
+
+    Args:
+        path: the recipe file.
+        overrides: ``--set`` items; ``quick=true`` is the same as ``quick``.
+        quick: apply the recipe's ``[quick]`` items first and name it ``<name>_quick``.
 
     Raises:
         ConfigError: missing file or invalid TOML.
@@ -481,6 +541,16 @@ def load_recipe(path: str | Path, overrides: Iterable[str] = ()) -> Recipe:
         raise RecipeError(msg)
     data = load_toml(p)
     ov = list(overrides)
+    if any(_is_quick(i) for i in ov):
+        quick = True
+        ov = [i for i in ov if not _is_quick(i)]
+    if quick:
+        items = quick_items(data, str(p))
+        data = apply_recipe_overrides(data, items)
+        if not str(data.get("name", "")).endswith(QUICK_SUFFIX) and "name" not in flatten(
+            data.get("quick", {})
+        ):
+            data["name"] = f"{data.get('name', p.stem)}{QUICK_SUFFIX}"
     if ov:
         data = apply_recipe_overrides(data, ov)
     return recipe_from_dict(data, p)
@@ -506,6 +576,10 @@ class _Context:
     set_items: dict[str, Any]
     axes: list[tuple[str, list[Any]]]
     option_axes: set[str]
+    #: per variant: option values, stage parameters, axis replacements
+    variants: dict[str, tuple[dict[str, Any], dict[str, Any], dict[str, list[Any]]]] = field(
+        default_factory=dict
+    )
 
 
 def _resolve_path(recipe: Recipe, text: str, what: str) -> Path:
@@ -562,7 +636,79 @@ def _context(recipe: Recipe) -> _Context:
                 msg = f"{where}: [sweep] {key!r}: seeds must be integers, got {bad[0]!r}"
                 raise RecipeError(msg)
         axes.append((key, values))
-    return _Context(recipe, where, params_path, digest, base, set_items, axes, option_axes)
+    variants = _variants(recipe, where, fields, axes)
+    if any(SEED_AXIS in rep for _, _, rep in variants.values()) and SEED_AXIS not in dict(axes):
+        # a variant gives its own trial seeds: the others keep the recipe's seed
+        axes.append((SEED_AXIS, [recipe.seed]))
+    if variants:
+        names = [k for k, _ in axes]
+        if VARIANT_AXIS in names:
+            vals = dict(axes)[VARIANT_AXIS]
+            bad = [v for v in vals if v not in variants]
+            if bad:
+                msg = (
+                    f"{where}: [sweep] variant {bad[0]!r}: not a variant of this recipe "
+                    f"({', '.join(variants)})"
+                )
+                raise RecipeError(msg)
+            pos = names.index(VARIANT_AXIS)
+            replaced = {k for _, _, rep in variants.values() for k in rep}
+            early = [k for k in names[:pos] if k in replaced]
+            if early:
+                msg = (
+                    f"{where}: [sweep] {early[0]!r} comes before 'variant' but a variant "
+                    "replaces it; list 'variant' first"
+                )
+                raise RecipeError(msg)
+        else:
+            axes.insert(0, (VARIANT_AXIS, list(variants)))
+    elif VARIANT_AXIS in dict(axes):
+        msg = f"{where}: [sweep] variant: the recipe has no [variants] table"
+        raise RecipeError(msg)
+    total = 0
+    for name in dict(axes).get(VARIANT_AXIS, [None]):
+        m = 1
+        rep = variants[name][2] if name is not None else {}
+        for key, vals in axes:
+            if key != VARIANT_AXIS:
+                m *= len(rep.get(key, vals))
+        total += m
+    if total > _MAX_RUNS:
+        msg = f"{where}: the recipe expands to {total} runs, more than the limit of {_MAX_RUNS}"
+        raise RecipeError(msg)
+    return _Context(
+        recipe, where, params_path, digest, base, set_items, axes, option_axes, variants
+    )
+
+
+def _variants(
+    recipe: Recipe, where: str, fields: set[str], axes: list[tuple[str, list[Any]]]
+) -> dict[str, tuple[dict[str, Any], dict[str, Any], dict[str, list[Any]]]]:
+    """Split each ``[variants.NAME]`` table into options, stage parameters and axis values."""
+    axis_names = {k for k, _ in axes}
+    out: dict[str, tuple[dict[str, Any], dict[str, Any], dict[str, list[Any]]]] = {}
+    for name, table in recipe.variants.items():  # pydantic checked each is a table
+        opts: dict[str, Any] = {}
+        params: dict[str, Any] = {}
+        rep: dict[str, list[Any]] = {}
+        for key, value in flatten(table).items():
+            if key == VARIANT_AXIS:
+                msg = f"{where}: [variants.{name}] {key!r}: a variant cannot name variants"
+                raise RecipeError(msg)
+            if key == SEED_AXIS or key in axis_names:
+                vals = parse_sweep_values(key, value, f"{where}: [variants.{name}] ")
+                if key == SEED_AXIS and any(
+                    not isinstance(v, int) or isinstance(v, bool) for v in vals
+                ):
+                    msg = f"{where}: [variants.{name}] {key!r}: seeds must be integers"
+                    raise RecipeError(msg)
+                rep[key] = vals
+            elif key in fields:
+                opts[key] = value
+            else:
+                params[key] = value
+        out[name] = (opts, params, rep)
+    return out
 
 
 def _check_heads(ctx: _Context, keys: Iterable[str], section: str) -> None:
@@ -731,9 +877,26 @@ def _effective(kind: str, options: Mapping[str, Any], values: dict[str, Any]) ->
 
 
 def _combos(ctx: _Context) -> Iterator[dict[str, Any]]:
-    keys = [k for k, _ in ctx.axes]
-    for combo in itertools.product(*(vals for _, vals in ctx.axes)):
-        yield dict(zip(keys, combo, strict=True))
+    if not ctx.variants:
+        keys = [k for k, _ in ctx.axes]
+        for combo in itertools.product(*(vals for _, vals in ctx.axes)):
+            yield dict(zip(keys, combo, strict=True))
+        return
+
+    def walk(i: int, acc: dict[str, Any]) -> Iterator[dict[str, Any]]:
+        if i == len(ctx.axes):
+            yield dict(acc)
+            return
+        key, vals = ctx.axes[i]
+        name = acc.get(VARIANT_AXIS)
+        if name is not None:
+            vals = ctx.variants[name][2].get(key, vals)
+        for v in vals:
+            acc[key] = v
+            yield from walk(i + 1, acc)
+        acc.pop(key, None)
+
+    yield from walk(0, {})
 
 
 def expand_recipe(recipe: Recipe, *, validate: bool = True) -> list[RunSpec]:
@@ -750,7 +913,9 @@ def expand_recipe(recipe: Recipe, *, validate: bool = True) -> list[RunSpec]:
     ctx = _context(recipe)
     where = ctx.where
     kind = recipe.kind
-    param_axes = [k for k, _ in ctx.axes if k not in ctx.option_axes and k != SEED_AXIS]
+    param_axes = [
+        k for k, _ in ctx.axes if k not in ctx.option_axes and k not in (SEED_AXIS, VARIANT_AXIS)
+    ]
     _check_heads(ctx, ctx.set_items, "[set]")
     _check_heads(ctx, param_axes, "[sweep]")
     if validate:
@@ -770,9 +935,17 @@ def expand_recipe(recipe: Recipe, *, validate: bool = True) -> list[RunSpec]:
     seen: set[str] = set()
     checked_params: set[str] = set()
     checked_opts: dict[str, dict[str, str]] = {}
+    if validate:
+        for name, (_, vparams, _) in ctx.variants.items():
+            _check_heads(ctx, vparams, f"[variants.{name}]")
+            try:
+                _validate_params(ctx, {**ctx.set_items, **vparams}, recipe.options)
+            except NrtoolError as err:
+                raise _wrap(ctx, f"[variants.{name}]", err) from None
     for axes in _combos(ctx):
         label = _label(axes) or "run"
-        opt_vals = {k: v for k, v in axes.items() if k in ctx.option_axes}
+        vopts, vparams, _ = ctx.variants.get(axes.get(VARIANT_AXIS, ""), ({}, {}, {}))
+        opt_vals = {**vopts, **{k: v for k, v in axes.items() if k in ctx.option_axes}}
         opts = _build_options(ctx, opt_vals, label)
         okey = canonical_json(opts.model_dump(mode="json"))
         if okey not in checked_opts:
@@ -784,7 +957,7 @@ def expand_recipe(recipe: Recipe, *, validate: bool = True) -> list[RunSpec]:
                 raise _wrap(ctx, label, err) from None
         inputs = checked_opts[okey]
         options = _resolved_options(ctx, opts)
-        values = {**ctx.set_items, **{k: axes[k] for k in param_axes}}
+        values = {**ctx.set_items, **vparams, **{k: axes[k] for k in param_axes}}
         values = _effective(kind, options, values)
         pkey = canonical_json(values)
         if validate and pkey not in checked_params:
@@ -836,7 +1009,9 @@ def canonical_recipe(recipe: Recipe) -> dict[str, Any]:
     """The recipe as hashed: no description, files replaced by their sha256."""
     from nrtool.experiments.params import PARAMETER_SETS
 
-    d = recipe.model_dump(mode="json", exclude={"description", "source"})
+    d = recipe.model_dump(mode="json", exclude={"description", "source", "quick"})
+    if not recipe.variants:
+        d.pop("variants", None)  # recipes without variants hash as before
     d["set"] = flatten(recipe.set)
     d["sweep"] = flatten(recipe.sweep)
     if recipe.params is not None and recipe.params not in PARAMETER_SETS:

@@ -61,6 +61,7 @@ __all__ = [
     "load_scenarios_toml",
     "paper_scenarios",
     "task_variables",
+    "unseen_grid_draw",
 ]
 
 Role = Literal["pre-tuning", "tuning", "validation", "testing", "grid", "custom"]
@@ -334,6 +335,36 @@ def grid_scenarios() -> tuple[Scenario, ...]:
                 role="grid",
             )
             out.append(sc.model_copy(update={"description": sc.label()}))
+    return tuple(out)
+
+
+def unseen_grid_draw(seed: int, per_task: int) -> tuple[str, ...]:
+    """A rule-drawn sample of the grid outside the paper's scenarios 0–31 (``unseen_grid``).
+
+    Rule: for each task 1–4, the grid scenarios whose variables (background, obstacle, colour,
+    speed) equal those of none of the paper's scenarios 0–31 are sorted by id, and ``per_task``
+    of them are drawn without replacement with ``numpy.random.default_rng(seed)`` (one draw per
+    task, in task order). The result is sorted by task, then id. The draw depends only on
+    ``seed`` and ``per_task``: a recipe lists its ids and a test checks them against this rule,
+    so the set is frozen before it is run.
+
+    Returns:
+        Grid ids, ``4 * per_task`` of them.
+    """
+    import numpy as np
+
+    seen = {(sc.task, sc.background, sc.obstacle, sc.color, sc.speed) for sc in paper_scenarios()}
+    rng = np.random.default_rng(seed)
+    out: list[str] = []
+    for task in (1, 2, 3, 4):
+        pool = sorted(
+            sc.id
+            for sc in grid_scenarios()
+            if sc.task == task
+            and (sc.task, sc.background, sc.obstacle, sc.color, sc.speed) not in seen
+        )
+        pick = rng.choice(len(pool), size=per_task, replace=False)
+        out.extend(sorted(pool[int(i)] for i in pick))
     return tuple(out)
 
 

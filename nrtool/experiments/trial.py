@@ -77,7 +77,12 @@ PERCEPTION_FIELDS = (
     "n_obstacle_points",
     "phi_u",
     "phi_v",
+    "emulate_s",
+    "snn_s",
+    "decode_s",
 )
+#: stages of one perception iteration, timed per call (``<stage>_s`` columns above)
+PERCEPTION_STAGES = ("emulate", "snn", "decode")
 MARKER = "metrics.json"
 
 
@@ -282,13 +287,51 @@ def check_output_dir(out_dir: Path, force: bool) -> None:
     remove_stale_partials(out_dir)
 
 
+def _mean_std(x: NDArray[np.float64]) -> dict[str, Any]:
+    n = int(x.size)
+    return {
+        "calls": n,
+        "mean_s": float(x.mean()) if n else 0.0,
+        "std_s": float(x.std(ddof=1)) if n > 1 else 0.0,
+    }
+
+
+def perception_call_stats(info: Sequence[Mapping[str, float]]) -> dict[str, Any]:
+    """Per-call statistics of the perception stages (the paper's "Mean computation times").
+
+    Args:
+        info: the feedback's per-call rows (``presented``, ``n_input_pixels`` and the
+            ``<stage>_s`` times of :data:`PERCEPTION_STAGES`).
+
+    Returns:
+        ``{"all": {stage: {calls, mean_s, std_s}}, "no_input": {...}}``: ``all`` over every
+        call (emulation) or every presentation (SNN, decoding, and ``total`` = their sum per
+        presentation); ``no_input`` over the presentations whose SNN input image was empty
+        (no input spikes: the paper's "no stimuli" column). Times in seconds, std with ddof 1.
+    """
+    tab = perception_table(info)
+    cols = {k: tab.get(f"{k}_s", np.full(len(info), np.nan)) for k in PERCEPTION_STAGES}
+    presented = tab["presented"] > 0
+    idle = presented & (tab["n_input_pixels"] == 0)
+    out: dict[str, Any] = {}
+    for name, sel in (("all", presented), ("no_input", idle)):
+        d: dict[str, Any] = {}
+        for k in PERCEPTION_STAGES:
+            rows = np.isfinite(cols[k]) & (sel | (name == "all" and k == "emulate"))
+            d[k] = _mean_std(cols[k][rows])
+        tot = sum(np.nan_to_num(cols[k]) for k in PERCEPTION_STAGES)
+        d["total"] = _mean_std(np.asarray(tot, np.float64)[sel])
+        out[name] = d
+    return out
+
+
 def compute_table(timings_s: Mapping[str, float], calls: Mapping[str, int]) -> dict[str, Any]:
     """Per-stage compute times like the paper's table "Mean computation times".
 
     Returns:
         ``{stage: {total_s, calls, mean_s, share}}`` for every stage, plus ``perception``
         (emulate + snn + decode per perception iteration, the paper's total pipeline latency
-        row) and ``total_s``.
+        row) and ``total_s``. The per-call spread is :func:`perception_call_stats`.
     """
     total = float(sum(timings_s.values()))
     out: dict[str, Any] = {}
@@ -429,6 +472,7 @@ def replay_trial(
         "meta": dict(traj.meta),
     }
     if perceptive:
+        doc["perception_times"] = perception_call_stats(result.feedback_info)
         doc["feedback_config"] = resolved.feedback.model_dump(mode="json")
         doc["perception_calls"] = len(result.feedback_info)
         doc["presentations"] = int(sum(r.get("presented", 0.0) for r in result.feedback_info))

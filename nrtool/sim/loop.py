@@ -249,7 +249,10 @@ def run_trial(
                 if k2 in res.timings_s:
                     timings[k2] += float(res.timings_s[k2])
                     calls[k2] += 1
-            info_rows.append({"t_s": step / clk.physics_hz, **dict(res.info)})
+            # per-call stage times [s] next to the counts: the compute-time table's spread and
+            # its split by input (no-stimulus presentations) need them call by call
+            per_call = {f"{k2}_s": float(v) for k2, v in res.timings_s.items()}
+            info_rows.append({"t_s": step / clk.physics_hz, **dict(res.info), **per_call})
             pending.append((usable, res))
 
         for s in range(max_steps):
