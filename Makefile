@@ -11,7 +11,7 @@ STAMP  := $(VENV)/.installed-dev
 DEMO   := reports/runs/demo
 export MPLBACKEND := Agg
 
-.PHONY: setup test test-slow test-all demo lint bench hostile clean
+.PHONY: setup test test-slow test-all demo lint bench hostile reproduce reproduce-quick browser clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -52,6 +52,41 @@ bench: $(STAMP)  ## benchmarks (not timed tests): each against a same-run baseli
 	$(NRTOOL) bench ingest
 	$(NRTOOL) bench snn
 	$(NRTOOL) bench trial
+
+# The paper, regenerated (issue 10): every recipe of recipes/paper/ through nrtool run, then
+# nrtool report paper. Closed-loop recipes use all cores (JOBS) and ENGINE (local or ray);
+# compute_times runs alone (--jobs 1) so that its stage times are not shared with other trials.
+# Recipes whose inputs are real recordings need ../shared/realdata and are skipped without it.
+PAPER_TRIALS := testing seeds_s31 methods_s30 decoding_s25 unseen_grid
+PAPER_REAL   := real_vs_emulated
+PAPER_OFFLINE := methods_offline
+JOBS   ?= $(shell nproc 2>/dev/null || echo 2)
+ENGINE ?= local
+REALDATA := ../shared/realdata
+
+define paper_runs
+	@set -e; for r in $(PAPER_TRIALS); do \
+	  echo "== nrtool run recipes/paper/$$r.toml $(1)"; \
+	  $(NRTOOL) run recipes/paper/$$r.toml $(1) --jobs $(JOBS) --engine $(ENGINE) --quiet; done
+	$(NRTOOL) run recipes/paper/compute_times.toml $(1) --jobs 1 --quiet
+	$(NRTOOL) run recipes/paper/$(PAPER_OFFLINE).toml $(1) --quiet
+	@if [ -d $(REALDATA) ]; then $(NRTOOL) run recipes/paper/$(PAPER_REAL).toml $(1) --quiet; \
+	  else echo "warning: $(REALDATA) not found: recipes/paper/$(PAPER_REAL).toml skipped"; fi
+endef
+
+reproduce-quick: $(STAMP)  ## every paper recipe's quick variant + nrtool report paper (≤ 15 min on 2 cores)
+	$(call paper_runs,--quick)
+	$(NRTOOL) report paper --quick recipes/paper/*.toml -o reports/paper-quick --force
+
+reproduce: $(STAMP)  ## the paper's full protocol (≈ 2700 runs) + nrtool report paper into reports/paper/
+	$(call paper_runs,)
+	$(NRTOOL) report paper recipes/paper/*.toml -o reports/paper --force
+	$(PY) -m nrtool.reporting.readme README.md reports/paper/tables.md
+
+browser:  ## Debian's Chromium for the report's browser test (slow tests), when missing
+	@command -v chromium >/dev/null 2>&1 || (command -v apt-get >/dev/null 2>&1 && \
+	  DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium >/dev/null) || \
+	  echo "warning: chromium not installed: the report's browser test will skip"
 
 hostile: $(STAMP)  ## hostile-input harness (issue 9): every bad input one clean line, capped memory
 	$(PY) benchmarks/hostile.py

@@ -61,7 +61,7 @@ class FrameStream:
                 msg = f"{self.color} FrameStream.frames must be (n, H, W, 3), got {f.shape}"
                 raise ValueError(msg)
         else:
-            msg = f"FrameStream.color must be 'bgr', 'rgb' or 'gray', got {self.color!r}"
+            msg = f"FrameStream.color must be 'bgr', 'rgb' or 'gray', got {self.color!r}"  # type: ignore[unreachable]
             raise ValueError(msg)
         object.__setattr__(self, "frames", readonly(f))
         object.__setattr__(self, "t", _check_times(self.t, f.shape[0], "FrameStream"))

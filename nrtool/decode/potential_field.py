@@ -156,7 +156,7 @@ def mean_negative_gradient(
     grad_r: NDArray[np.float64], grad_c: NDArray[np.float64], c_delta: float
 ) -> NDArray[np.float64]:
     """Return ``C_δ · (−mean ∂U/∂c, −mean ∂U/∂r)`` = (u, v), float64 (2,)."""
-    return np.array([-float(np.mean(grad_c)), -float(np.mean(grad_r))]) * c_delta
+    return np.array([-float(np.mean(grad_c)), -float(np.mean(grad_r))], np.float64) * c_delta
 
 
 def clip_phi(phi: NDArray[np.float64], phi_max: float, mode: str = "norm") -> NDArray[np.float64]:

@@ -138,7 +138,7 @@ def _baseline_step(
         th_on, th_off = dvs_state.th_on.reshape(-1), dvs_state.th_off.reshape(-1)
 
         def dvs(k: int) -> NDArray[np.int8]:
-            lum = lut[cv2.cvtColor(frames[k], cv2.COLOR_BGR2GRAY)].reshape(-1)
+            lum = lut[cv2.cvtColor(frames[k], cv2.COLOR_BGR2GRAY)].reshape(-1)  # type: ignore[index]
             d0 = st["lp"] - st["base"]
             d1 = lum - st["base"]
             tt, idx, pol, shift = ref_impl.dvs_clean_interval(

@@ -47,16 +47,14 @@ def _single_thread() -> None:
 
 def trial_once(feedback: str, sim_s: float, params: str | None = "tuned_task1") -> dict[str, Any]:
     """Run the benchmark trial once; return wall time and the per-stage breakdown."""
-    from nrtool.experiments.params import resolve_params
     from nrtool.experiments.scenarios import get_scenario
-    from nrtool.experiments.trial import FEEDBACKS
-    from nrtool.sim.loop import run_trial
+    from nrtool.experiments.trial import build_trial, run_setup
 
-    res = resolve_params(params, [f"motion.timeout_s={sim_s}", "motion.delta_g=1e-6"])
-    opts: dict[str, Any] = {"config": res.feedback} if feedback != "none" else {}
-    fb = FEEDBACKS.get(feedback)(0, opts)
-    spec = get_scenario("12").trial_spec()
-    r = run_trial(spec, res.loop, fb, seed=0)
+    setup = build_trial(
+        get_scenario("12"), feedback, params, 0,
+        overrides=[f"motion.timeout_s={sim_s}", "motion.delta_g=1e-6"],
+    )  # fmt: skip
+    r = run_setup(setup)
     row: dict[str, Any] = {"wall_s": r.wall_s, "sim_s": float(r.trajectory.t[-1])}
     for k in STAGES:
         row[f"{k}_s"] = r.timings_s[k]

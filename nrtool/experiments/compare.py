@@ -744,10 +744,16 @@ def _collect_frames(
 
 
 def _read_reference(rec: Any, path: Path, t0: int, t1: int) -> EventArray:
+    """Reference events of the intervals ``(t0, t1]`` (read as ``[t0, t1 + 1)`` µs).
+
+    The last interval ends *at* the last frame time ``t1``, so events stamped exactly there
+    belong to it (an emulated reference stamps every event of that interval with ``t1``);
+    events at ``t0`` fall before the first interval and are dropped when binned.
+    """
     if not rec.streams_of("events"):
         msg = f"{path}: the reference recording has no event stream"
         raise ReaderError(msg)
-    ev: EventArray = rec.read_events(start_us=t0, stop_us=t1)
+    ev: EventArray = rec.read_events(start_us=t0, stop_us=t1 + 1)
     return ev
 
 

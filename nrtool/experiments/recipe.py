@@ -3,7 +3,7 @@
 A recipe names what to run (``kind``), the stage parameters, the seed and a ``[sweep]`` grid::
 
     name = "ablation_decoders"
-    kind = "trials"                  # trials | snn | emulate
+    kind = "trials"                  # trials | snn | emulate | compare | methods
     seed = 0                         # root seed of every run (unless swept as trial_seed)
     params = "paper-sim"             # a named parameter set or a TOML file (default paper-sim)
 
@@ -33,7 +33,21 @@ Kinds and their option tables:
   seeds: ``"snn.weight_seed" = [1, 2, 3]``);
 * ``emulate`` (``[emulation]``, :class:`EmulationOptions`) — emulation of an input with one
   method per run: stage parameters ``method`` and ``emulate.*`` (the method's own config, e.g.
-  ``"emulate.theta" = [20, 28, 36]``).
+  ``"emulate.theta" = [20, 28, 36]``);
+* ``compare`` (``[compare]``, :class:`CompareOptions`) — the paper's "emulator vs DAVIS346":
+  :func:`nrtool.experiments.compare.compare_methods` on a recording with frames and real events
+  (``nrtool compare-methods``); stage parameters ``METHOD.FIELD`` (``"m1.theta" = 30``, the
+  ``--set`` items of ``compare-methods``), validated against that method's config; the params set
+  is not used (the methods run at their own defaults, as ``compare-methods`` runs them);
+* ``methods`` (``[methods]``, :class:`MethodsOptions`) — the paper's appendix F: event images
+  and C-SNN responses of each method on the same frame pairs
+  (:mod:`nrtool.experiments.methods_offline`); stage parameters ``emulate.METHOD.FIELD`` (θ per
+  method, e.g. ``"emulate.m4.theta" = 1.2``; default each method's own config default),
+  ``snn.*`` and ``decode.*`` (on top of the params set's ``snn``/``decode`` values).
+
+For ``compare`` and ``methods``, a per-method key of a method that a run does not include is
+left out of that run (so a sweep over ``methods`` can share one ``[set]``); the method name and
+the field are still validated.
 
 ``[variants]`` names variants of a run, each a table of option fields, stage parameters and
 per-variant sweep axes; they form one more sweep axis, ``variant`` (outermost unless
@@ -77,7 +91,7 @@ from functools import cache
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import Field, ValidationError, field_validator
+from pydantic import Field, ValidationError, field_validator, model_validator
 
 from nrtool import __version__
 from nrtool.core.config import StageConfig, load_toml, parse_override
@@ -85,18 +99,24 @@ from nrtool.core.geometry import MAX_OUTPUT_SIDE, parse_size
 from nrtool.errors import ConfigError, NrtoolError, RecipeError
 
 __all__ = [
+    "COMPARE_METHODS",
     "KIND_TABLES",
+    "METHODS_METHODS",
+    "CompareOptions",
     "EmulationOptions",
+    "MethodsOptions",
     "OfflineOptions",
     "Recipe",
     "RunSpec",
     "TrialsOptions",
     "apply_recipe_overrides",
     "canonical_json",
+    "compare_set_items",
     "expand_recipe",
     "file_sha256",
     "flatten",
     "load_recipe",
+    "methods_stage_config",
     "parse_sweep_values",
     "recipe_from_dict",
     "recipe_hash",
@@ -104,15 +124,31 @@ __all__ = [
     "validate_recipe",
 ]
 
-Kind = Literal["trials", "snn", "emulate"]
+Kind = Literal["trials", "snn", "emulate", "compare", "methods"]
 #: The option table of each kind.
-KIND_TABLES: dict[str, str] = {"trials": "trials", "snn": "offline", "emulate": "emulation"}
-#: Stage-parameter heads each kind accepts (None: everything ``resolve_params`` accepts).
+KIND_TABLES: dict[str, str] = {
+    "trials": "trials",
+    "snn": "offline",
+    "emulate": "emulation",
+    "compare": "compare",
+    "methods": "methods",
+}
+#: Tables added after recipes were published: left out of the hashed form while absent, so
+#: that the recipes of the older kinds keep their hashes.
+_NEW_TABLES = ("compare", "methods")
+#: Stage-parameter heads each kind accepts (None: everything ``resolve_params`` accepts, or,
+#: for ``compare``, an emulation method's name: checked by :func:`_validate_params`).
 _KIND_PARAM_HEADS: dict[str, tuple[str, ...] | None] = {
     "trials": None,
     "snn": ("snn", "decode"),
     "emulate": ("method", "emulate"),
+    "compare": None,
+    "methods": ("emulate", "snn", "decode"),
 }
+#: Default methods of kind ``compare`` (``nrtool compare-methods``' default list).
+COMPARE_METHODS: tuple[str, ...] = ("m1", "m2", "m3", "m4", "m5", "dvs")
+#: Default methods of kind ``methods`` (the paper's M1–M5).
+METHODS_METHODS: tuple[str, ...] = ("m1", "m2", "m3", "m4", "m5")
 _FEEDBACK_KEYS = ("method", "emulate", "snn", "decode")
 _RANGE_RE = re.compile(r"^\s*(-?\d+)\s*\.\.\s*(-?\d+)\s*$")
 _MAX_RUNS = 100_000
@@ -130,6 +166,9 @@ class TrialsOptions(StageConfig):
         record: write ``recording.h5`` (frames and events) for perception feedbacks.
         compression: HDF5 column filter of ``recording.h5`` (blosc-lz4, gzip or none).
         plot: write ``trajectory.png``.
+        obstacles_away: move every obstacle (and its scripted path) 3 m away, so the camera
+            sees the background alone (the background check: how much SNN input is not the
+            obstacle's).
     """
 
     scenario: str = "12"
@@ -138,6 +177,7 @@ class TrialsOptions(StageConfig):
     record: bool = False
     compression: Literal["blosc-lz4", "gzip", "none"] = "blosc-lz4"
     plot: bool = False
+    obstacles_away: bool = False
 
     @field_validator("scenario", mode="before")
     @classmethod
@@ -190,22 +230,139 @@ class EmulationOptions(StageConfig):
     @field_validator("size")
     @classmethod
     def _size_fits(cls, v: str | None) -> str | None:
+        return _check_size_text(v)
+
+
+def _check_size_text(v: str | None) -> str | None:
+    """A ``WxH`` option: parsed, each side at most :data:`MAX_OUTPUT_SIDE` (ValueError)."""
+    if v is None:
+        return v
+    try:
+        s = parse_size(v)
+    except ValueError as err:
+        raise ValueError(str(err)) from None
+    if max(s.width, s.height) > MAX_OUTPUT_SIDE:
+        msg = f"each side of size must be at most {MAX_OUTPUT_SIDE} px, got {v!r}"
+        raise ValueError(msg)
+    return v
+
+
+def _method_names(v: Any, what: str) -> list[str]:
+    """Normalise a list of method names (lowercase, stripped); no empties, no repeats."""
+    if isinstance(v, str):
+        v = [v]
+    if not isinstance(v, list | tuple):
+        msg = f'{what}: expected a list of method names, e.g. ["m1", "m4"]'
+        raise ValueError(msg)  # noqa: TRY004 - pydantic reports ValueError as a field error
+    out: list[str] = []
+    for m in v:
+        if not isinstance(m, str) or not m.strip():
+            msg = f"{what}: method names are non-empty strings, got {m!r}"
+            raise ValueError(msg)
+        key = m.strip().lower()
+        if key in out:
+            msg = f"{what}: {key!r} is listed twice"
+            raise ValueError(msg)
+        out.append(key)
+    if not out:
+        msg = f"{what}: give at least one method"
+        raise ValueError(msg)
+    return out
+
+
+class CompareOptions(StageConfig):
+    """``[compare]``: emulators against a real event camera (kind ``compare``).
+
+    Attributes:
+        input: a recording with frames (APS) and real events (DVS), e.g. a DAVIS346 AEDAT 4
+            file (relative to the recipe file); its event stream is the reference.
+        methods: emulators to compare (default M1–M5 and the DVS model).
+        calibrate: ``none``; ``rate``: per-method θ so that the event count matches the real
+            one; ``active``: so that the number of active pixels matches.
+        start_s: first time compared [s from the first frame].
+        stop_s: end time (exclusive) [s from the first frame].
+        size: output grid ``WxH`` (OR-pooled), None: the frame size.
+        pool: pool ``pool × pool`` blocks before the agreement metrics (1: none).
+
+    The bounds are those of ``nrtool compare-methods``' options.
+    """
+
+    input: str = Field(min_length=1)
+    methods: list[str] = Field(default_factory=lambda: list(COMPARE_METHODS))
+    calibrate: Literal["none", "rate", "active"] = "none"
+    start_s: float | None = Field(None, ge=0, allow_inf_nan=False)
+    stop_s: float | None = Field(None, gt=0, allow_inf_nan=False)
+    size: str | None = None
+    pool: int = Field(1, ge=1, le=MAX_OUTPUT_SIDE)
+
+    @field_validator("methods", mode="before")
+    @classmethod
+    def _methods(cls, v: Any) -> list[str]:
+        return _method_names(v, "methods")
+
+    @field_validator("size")
+    @classmethod
+    def _size_fits(cls, v: str | None) -> str | None:
+        return _check_size_text(v)
+
+    @model_validator(mode="after")
+    def _window(self) -> CompareOptions:
+        if self.start_s is not None and self.stop_s is not None and self.stop_s <= self.start_s:
+            msg = f"stop_s ({self.stop_s} s) must be after start_s ({self.start_s} s)"
+            raise ValueError(msg)
+        return self
+
+
+class MethodsOptions(StageConfig):
+    """``[methods]``: event images and SNN responses per method on frame pairs (kind ``methods``).
+
+    Attributes:
+        input: frames: a video, an image folder or a recording with frames (relative to the
+            recipe file).
+        pairs: frame indices k (0-based): the pair (k, k + 1) is emulated by every method;
+            None: three evenly spaced pairs
+            (:func:`nrtool.experiments.methods_offline.default_pairs`).
+        methods: emulators (default M1–M5).
+        size: emulator input size ``WxH`` (the frames are resized to it first); None: the
+            frames' size.
+    """
+
+    input: str = Field(min_length=1)
+    pairs: list[int] | None = Field(None, min_length=1, max_length=64)
+    methods: list[str] = Field(default_factory=lambda: list(METHODS_METHODS))
+    size: str | None = None
+
+    @field_validator("methods", mode="before")
+    @classmethod
+    def _methods(cls, v: Any) -> list[str]:
+        return _method_names(v, "methods")
+
+    @field_validator("pairs")
+    @classmethod
+    def _pairs(cls, v: list[int] | None) -> list[int] | None:
         if v is None:
             return v
-        try:
-            s = parse_size(v)
-        except ValueError as err:
-            raise ValueError(str(err)) from None
-        if max(s.width, s.height) > MAX_OUTPUT_SIDE:
-            msg = f"each side of size must be at most {MAX_OUTPUT_SIDE} px, got {v!r}"
+        bad = [k for k in v if k < 0]
+        if bad:
+            msg = f"pairs: frame indices are >= 0, got {bad[0]}"
+            raise ValueError(msg)
+        if len(set(v)) != len(v):
+            msg = f"pairs: an index is listed twice in {v}"
             raise ValueError(msg)
         return v
+
+    @field_validator("size")
+    @classmethod
+    def _size_fits(cls, v: str | None) -> str | None:
+        return _check_size_text(v)
 
 
 _OPTION_MODELS: dict[str, type[StageConfig]] = {
     "trials": TrialsOptions,
     "snn": OfflineOptions,
     "emulate": EmulationOptions,
+    "compare": CompareOptions,
+    "methods": MethodsOptions,
 }
 
 
@@ -215,7 +372,7 @@ class Recipe(StageConfig):
     Attributes:
         name: run-directory name (letters, digits, ``._-``).
         description: free text (not part of the hash).
-        kind: ``trials``, ``snn`` or ``emulate``.
+        kind: ``trials``, ``snn``, ``emulate``, ``compare`` or ``methods``.
         seed: root seed of every run (``[sweep] trial_seed`` replaces it per run).
         params: a named parameter set (``paper-sim``, ``spec-defaults``, ``tuned_task1`` …)
             or a TOML file; None: ``paper-sim`` (:data:`nrtool.experiments.params.DEFAULT_PARAMS`).
@@ -223,6 +380,8 @@ class Recipe(StageConfig):
         trials: options of kind ``trials``.
         offline: options of kind ``snn``.
         emulation: options of kind ``emulate``.
+        compare: options of kind ``compare``.
+        methods: options of kind ``methods``.
         sweep: grid axes (dotted key → list, ``"a..b"`` range or scalar).
         variants: named variants (module docstring): the ``variant`` axis.
         quick: ``--set`` items of the quick variant (``nrtool run --quick``; not hashed).
@@ -238,6 +397,8 @@ class Recipe(StageConfig):
     trials: TrialsOptions | None = None
     offline: OfflineOptions | None = None
     emulation: EmulationOptions | None = None
+    compare: CompareOptions | None = None
+    methods: MethodsOptions | None = None
     sweep: dict[str, Any] = Field(default_factory=dict)
     variants: dict[str, dict[str, Any]] = Field(default_factory=dict)
     quick: dict[str, Any] = Field(default_factory=dict)
@@ -464,7 +625,14 @@ def apply_recipe_overrides(data: Mapping[str, Any], overrides: Iterable[str]) ->
             sweep_flat[".".join(keys[1:])] = value
             out["sweep"] = sweep_flat
             continue
-        if head in Recipe.model_fields and head not in ("set", "sweep"):
+        # ``methods=[...]`` of kinds compare and methods is the option, not the table of
+        # kind methods (the one option named like a table)
+        option_named_like_table = len(keys) == 1 and head in fields and head in KIND_TABLES.values()
+        if (
+            head in Recipe.model_fields
+            and head not in ("set", "sweep")
+            and not option_named_like_table
+        ):
             node = out
             for k in keys[:-1]:
                 child = node.get(k)
@@ -485,8 +653,9 @@ def apply_recipe_overrides(data: Mapping[str, Any], overrides: Iterable[str]) ->
         dotted = ".".join(keys)
         if dotted == VARIANT_AXIS:
             # pick variants: the axis keeps its name and lists only these
-            sweep_flat[VARIANT_AXIS] = value if isinstance(value, list) else [value]
-            out["sweep"] = sweep_flat
+            picked = value if isinstance(value, list) else [value]
+            rest = {k: v for k, v in sweep_flat.items() if k != VARIANT_AXIS}
+            out["sweep"] = {VARIANT_AXIS: picked, **rest}  # outermost, as without --set
             continue
         if dotted == SEED_AXIS:
             out["seed"] = value
@@ -746,6 +915,20 @@ def _validate_params(ctx: _Context, values: Mapping[str, Any], options: StageCon
 
         DECODERS.get(cfg.decode.decoder)
         return
+    if kind == "compare":
+        _validate_method_items(_split_compare_items(items), compare=True)
+        return
+    if kind == "methods":
+        snn_items, per_method = _split_methods_items(items)
+        from nrtool.experiments.offline_snn import snn_run_model
+
+        base = {k: v for k, v in ctx.base_params.items() if k in ("snn", "decode")}
+        cfg = build_config(snn_run_model(), base, snn_items)
+        from nrtool.decode import DECODERS
+
+        DECODERS.get(cfg.decode.decoder)
+        _validate_method_items(per_method, compare=False)
+        return
     from nrtool.emulate import EMULATORS
 
     base = {k: v for k, v in ctx.base_params.items() if k in ("method", "emulate")}
@@ -759,6 +942,99 @@ def _validate_params(ctx: _Context, values: Mapping[str, Any], options: StageCon
     emu_items = [i[len("emulate.") :] for i in items if i.startswith("emulate.")]
     build_config(cls.Config, emu, emu_items, where="emulate")
     _ = options
+
+
+def _split_compare_items(items: Iterable[str]) -> dict[str, list[str]]:
+    """``METHOD.FIELD=VALUE`` items (kind ``compare``) → method → ``FIELD=VALUE`` items.
+
+    Raises:
+        ConfigError: an item without a method prefix.
+    """
+    out: dict[str, list[str]] = {}
+    for item in items:
+        key, _, value = item.partition("=")
+        method, dot, rest = key.strip().partition(".")
+        if not dot or not rest:
+            msg = (
+                f"{key.strip()!r}: kind 'compare' takes METHOD.FIELD stage parameters "
+                "(the --set items of compare-methods), e.g. m1.theta"
+            )
+            raise ConfigError(msg)
+        out.setdefault(method.strip().lower(), []).append(f"{rest}={value}")
+    return out
+
+
+def _split_methods_items(items: Iterable[str]) -> tuple[list[str], dict[str, list[str]]]:
+    """Kind ``methods``: (``snn.*``/``decode.*`` items, method → ``FIELD=VALUE`` items).
+
+    Raises:
+        ConfigError: an ``emulate.*`` item without a method (``emulate.theta``).
+    """
+    rest: list[str] = []
+    per_method: dict[str, list[str]] = {}
+    for item in items:
+        key, _, value = item.partition("=")
+        parts = key.strip().split(".")
+        if parts[0] != "emulate":
+            rest.append(item)
+            continue
+        if len(parts) < 3:
+            msg = (
+                f"{key.strip()!r}: kind 'methods' takes emulate.METHOD.FIELD (θ per method, "
+                "e.g. emulate.m1.theta)"
+            )
+            raise ConfigError(msg)
+        per_method.setdefault(parts[1].lower(), []).append(f"{'.'.join(parts[2:])}={value}")
+    return rest, per_method
+
+
+def _validate_method_items(per_method: Mapping[str, Sequence[str]], *, compare: bool) -> None:
+    """Build every named method with its items (the name, the keys and the values)."""
+    from nrtool.emulate import make_emulator
+
+    defaults: Mapping[str, Mapping[str, Any]] = {}
+    if compare:
+        from nrtool.experiments.compare import HARNESS_DEFAULTS
+
+        defaults = HARNESS_DEFAULTS
+    for method, items in per_method.items():
+        make_emulator(method, dict(defaults.get(method, {})), None, list(items))
+
+
+def compare_set_items(overrides: Sequence[str], methods: Sequence[str]) -> list[str]:
+    """The ``compare-methods`` ``--set`` items of a run of kind ``compare``.
+
+    Args:
+        overrides: the run's ``METHOD.FIELD=VALUE`` overrides (:attr:`RunSpec.overrides`).
+        methods: the run's methods; items of other methods are left out.
+    """
+    keep = {m.strip().lower() for m in methods}
+    out = []
+    for item in overrides:
+        head = item.partition("=")[0].strip().split(".", 1)[0].lower()
+        if head in keep:
+            out.append(item)
+    return out
+
+
+def methods_stage_config(
+    params: str | None, overrides: Sequence[str]
+) -> tuple[Any, dict[str, list[str]]]:
+    """The ``snn``/``decode`` config and the per-method emulator items of a run of kind ``methods``.
+
+    The ``snn``/``decode`` config starts from the parameter set's values (as kind ``snn``);
+    each method starts from its own config defaults, with its ``emulate.METHOD.*`` items.
+
+    Returns:
+        ``(config with .snn and .decode, {method: ["FIELD=VALUE", ...]})``.
+    """
+    from nrtool.core.config import build_config
+    from nrtool.experiments.offline_snn import snn_run_model
+    from nrtool.experiments.params import load_params
+
+    snn_items, per_method = _split_methods_items(overrides)
+    base = {k: v for k, v in load_params(params).items() if k in ("snn", "decode")}
+    return build_config(snn_run_model(), base, snn_items), per_method
 
 
 def snn_stage_config(params: str | None, overrides: Sequence[str]) -> Any:
@@ -833,7 +1109,66 @@ def _check_options(ctx: _Context, opts: StageConfig, label: str) -> dict[str, st
             except ValueError as err:
                 msg = f"{ctx.where}: {label}: [emulation] size: {err}"
                 raise RecipeError(msg) from None
+    elif isinstance(opts, CompareOptions | MethodsOptions):
+        p = _resolve_path(ctx.recipe, opts.input, "input")
+        inputs[str(p.resolve())] = file_sha256(p)
+        _check_frames_input(ctx, opts, p, label)
     return inputs
+
+
+def _check_frames_input(
+    ctx: _Context, opts: CompareOptions | MethodsOptions, path: Path, label: str
+) -> None:
+    """The methods exist; the input has frames (and, for ``compare``, events; enough frames).
+
+    Opens the input for its stream metadata only (no frames are read).
+
+    Raises:
+        RecipeError: names the file, the run and the option.
+    """
+    from nrtool.emulate import EMULATORS
+
+    table = "compare" if isinstance(opts, CompareOptions) else "methods"
+    for m in opts.methods:
+        try:
+            EMULATORS.get(m)
+        except NrtoolError as err:
+            msg = f"{ctx.where}: {label}: [{table}] methods: {err}"
+            raise RecipeError(msg) from None
+    from nrtool.emulate.job import open_frames
+
+    try:
+        rec = open_frames(path)
+    except NrtoolError as err:
+        msg = f"{ctx.where}: {label}: [{table}] input: {err}"
+        raise RecipeError(msg) from None
+    try:
+        n_frames = rec.streams_of("frames")[0].count
+        has_events = bool(rec.streams_of("events"))
+    finally:
+        rec.close()
+    if isinstance(opts, CompareOptions):
+        if not has_events:
+            msg = (
+                f"{ctx.where}: {label}: [compare] input {opts.input!r}: no event stream; kind "
+                "'compare' needs a recording with frames and real events (nrtool "
+                "compare-methods compares activity alone)"
+            )
+            raise RecipeError(msg)
+        return
+    if n_frames is not None and n_frames < 2:
+        msg = (
+            f"{ctx.where}: {label}: [methods] input {opts.input!r}: {n_frames} frame(s); a "
+            "pair needs two"
+        )
+        raise RecipeError(msg)
+    if opts.pairs is not None and n_frames is not None and max(opts.pairs) + 1 >= n_frames:
+        msg = (
+            f"{ctx.where}: {label}: [methods] pairs: pair ({max(opts.pairs)}, "
+            f"{max(opts.pairs) + 1}) needs frame {max(opts.pairs) + 1}, but {opts.input!r} has "
+            f"{n_frames} frames (indices 0..{n_frames - 1})"
+        )
+        raise RecipeError(msg)
 
 
 def _wrap(ctx: _Context, label: str, err: NrtoolError) -> RecipeError:
@@ -848,8 +1183,20 @@ def _resolved_options(ctx: _Context, opts: StageConfig) -> dict[str, Any]:
     return d
 
 
+#: options added after runs were published: left out of every hash while at these defaults,
+#: so that runs made before the option existed keep their ids and directories
+_HASH_OMIT_DEFAULTS: dict[str, Any] = {"obstacles_away": False}
+
+
+def _omit_new_defaults(opts: dict[str, Any]) -> dict[str, Any]:
+    for key, default in _HASH_OMIT_DEFAULTS.items():
+        if key in opts and opts[key] == default:
+            del opts[key]
+    return opts
+
+
 def _canonical_options(opts: Mapping[str, Any], inputs: Mapping[str, str]) -> dict[str, Any]:
-    out = dict(opts)
+    out = _omit_new_defaults(dict(opts))
     for key in ("input", "scenarios_file"):
         if out.get(key) is not None:
             out[key] = {"sha256": inputs[out[key]]}
@@ -873,6 +1220,18 @@ def _effective(kind: str, options: Mapping[str, Any], values: dict[str, Any]) ->
     if kind == "trials" and str(options.get("feedback", "")).strip().lower() == "none":
         # the baseline builds no perception pipeline: its results cannot depend on these keys
         return {k: v for k, v in values.items() if k.split(".", 1)[0] not in _FEEDBACK_KEYS}
+    if kind in ("compare", "methods"):
+        # keys of methods this run does not include cannot change its results
+        run = set(options.get("methods") or ())
+        out = {}
+        for k, v in values.items():
+            parts = k.split(".")
+            method = (
+                parts[0] if kind == "compare" else (parts[1] if parts[0] == "emulate" else None)
+            )
+            if method is None or method.lower() in run:
+                out[k] = v
+        return out
     return values
 
 
@@ -1012,12 +1371,15 @@ def canonical_recipe(recipe: Recipe) -> dict[str, Any]:
     d = recipe.model_dump(mode="json", exclude={"description", "source", "quick"})
     if not recipe.variants:
         d.pop("variants", None)  # recipes without variants hash as before
+    for t in _NEW_TABLES:
+        if d.get(t) is None:
+            d.pop(t, None)  # recipes of the older kinds hash as before
     d["set"] = flatten(recipe.set)
     d["sweep"] = flatten(recipe.sweep)
     if recipe.params is not None and recipe.params not in PARAMETER_SETS:
         d["params"] = {"sha256": file_sha256(_resolve_path(recipe, recipe.params, "params"))}
     table = KIND_TABLES[recipe.kind]
-    opts = recipe.options.model_dump(mode="json")
+    opts = _omit_new_defaults(recipe.options.model_dump(mode="json"))
     swept = set(d["sweep"])
     for key in ("input", "scenarios_file"):
         if key in swept:

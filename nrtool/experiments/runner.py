@@ -39,7 +39,18 @@ Per kind:
   ``steps.npz`` and the means to ``metrics.json``. This repeats the wiring of ``nrtool snn``
   (:mod:`nrtool.cli.snn`), which lives in the CLI layer the runner may not import;
 * ``emulate`` — :func:`nrtool.emulate.job.emulate_file` into ``events.h5``; event counts and
-  rates go to ``metrics.json``.
+  rates go to ``metrics.json``;
+* ``compare`` — :func:`nrtool.experiments.compare.compare_methods` on the input's frames
+  against its own real events, written by :func:`nrtool.experiments.compare.write_results`
+  (``summary.json``, ``per_interval.csv``, ``agreement.png``, ``event_counts.png``,
+  ``pairwise.png``, ``examples.png``); per-method agreement, event counts and θ go to
+  ``metrics.json``;
+* ``methods`` — :func:`nrtool.experiments.methods_offline.run_methods_file`: event images and
+  C-SNN responses of every method on the same frame pairs; ``methods.npz`` (the arrays),
+  ``event_images.png``, ``spikes.png`` and per-method means in ``metrics.json``.
+
+Every ``metrics.json`` is written last; NaN values of the ``compare`` and ``methods`` kinds are
+written as null.
 """
 
 from __future__ import annotations
@@ -73,8 +84,10 @@ from nrtool.experiments.recipe import (
     Recipe,
     RunSpec,
     canonical_recipe,
+    compare_set_items,
     emulate_stage_config,
     expand_recipe,
+    methods_stage_config,
     recipe_hash,
     snn_stage_config,
 )
@@ -102,6 +115,8 @@ SUMMARY_KEYS: dict[str, tuple[str, ...]] = {
     "trials": ("S", "N_collisions", "T", "l_Y", "d_G"),
     "snn": ("presentations", "obstacle_points_mean", "output_spikes_mean", "phi_ee_norm_mean"),
     "emulate": ("n_events", "events_per_s", "on_fraction"),
+    "compare": ("n_intervals", "real.n_events", "m1.corr", "m1.iou", "m1.count_ratio"),
+    "methods": ("m1.events_mean", "m1.output_spikes_mean", "m1.obstacle_points_mean"),
 }
 
 Status = Literal["done", "skipped", "failed"]
@@ -431,12 +446,17 @@ def _seeds(spec: RunSpec) -> dict[str, Any]:
     vals = spec.param_values()
     if "snn.weight_seed" in vals:
         seeds["weight_seed"] = vals["snn.weight_seed"]
-    elif spec.kind in ("snn",) or (spec.kind == "trials" and spec.options.get("feedback") == "snn"):
+    elif spec.kind in ("snn", "methods") or (
+        spec.kind == "trials" and spec.options.get("feedback") == "snn"
+    ):
         try:
             if spec.kind == "snn":
                 seeds["weight_seed"] = int(
                     snn_stage_config(spec.params, spec.overrides).snn.weight_seed
                 )
+            elif spec.kind == "methods":
+                cfg = methods_stage_config(spec.params, spec.overrides)[0]
+                seeds["weight_seed"] = int(cfg.snn.weight_seed)
             else:
                 from nrtool.experiments.params import resolve_params
 
@@ -542,6 +562,7 @@ def _run_trials(spec: RunSpec, run_dir: Path) -> tuple[dict[str, Any], dict[str,
         sc, run_dir, feedback=str(o["feedback"]), seed=spec.seed, overrides=spec.overrides,
         params=spec.params, plot=bool(o.get("plot", False)), record=bool(o.get("record", False)),
         compression=str(o.get("compression", "blosc-lz4")), force=True,
+        obstacles_away=bool(o.get("obstacles_away", False)),
     )  # fmt: skip
     stages = _stage_totals(doc.get("compute_times", {}))
     stages["trial"] = float(doc.get("wall_s", 0.0))
@@ -670,8 +691,110 @@ def _run_emulate(spec: RunSpec, run_dir: Path) -> tuple[dict[str, Any], dict[str
     return doc, {"emulate": s.wall_s}
 
 
+def _json_safe(obj: Any) -> Any:
+    """NaN and ±inf → None, numpy scalars → Python (a strict-JSON ``metrics.json``)."""
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float):
+        return None if not np.isfinite(obj) else obj
+    if isinstance(obj, Mapping):
+        return {str(k): _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_json_safe(v) for v in obj]
+    return obj
+
+
+#: per-method agreement metrics of a ``compare`` run (keys of the summary's ``agreement``)
+_AGREEMENT_METRICS = ("corr", "iou", "precision", "recall", "polarity_agreement", "count_ratio")
+
+
+def _run_compare(spec: RunSpec, run_dir: Path) -> tuple[dict[str, Any], dict[str, float]]:
+    from nrtool.core.geometry import parse_size
+    from nrtool.experiments.compare import compare_methods, write_results
+
+    t0 = time.perf_counter()
+    o = spec.options
+    methods = [str(m) for m in o["methods"]]
+    res = compare_methods(
+        o["input"], methods=methods, calibrate=str(o["calibrate"]),
+        size=parse_size(o["size"]) if o.get("size") else None, pool=int(o.get("pool", 1)),
+        start_s=o.get("start_s"), stop_s=o.get("stop_s"),
+        set_items=compare_set_items(spec.overrides, methods), seed=spec.seed,
+    )  # fmt: skip
+    t1 = time.perf_counter()
+    if res.reference is None:  # checked by the recipe; the file may have changed since
+        msg = f"{o['input']}: no event stream: kind 'compare' needs the real events"
+        raise ReaderError(msg)
+    write_results(res, run_dir, force=True, figures=True)
+    summary = res.summary
+    metrics: dict[str, Any] = {}
+    for m in methods:
+        entry = summary["methods"][m]
+        agr = entry.get("agreement") or {}
+        for key in _AGREEMENT_METRICS:
+            metrics[f"{m}.{key}"] = agr.get(key)
+        metrics[f"{m}.n_events"] = int(entry["totals"]["n_events"])
+        metrics[f"{m}.theta"] = entry.get("theta")
+    metrics["real.n_events"] = res.reference.total_events
+    metrics["n_intervals"] = int(summary["intervals"]["n"])
+    t2 = time.perf_counter()
+    doc = {
+        "kind": "compare",
+        "input": str(o["input"]),
+        "calibrate": str(o["calibrate"]),
+        "methods": methods,
+        "metrics": metrics,
+        "compute_times": {"compare": {"total_s": t1 - t0, "calls": 1, "mean_s": t1 - t0}},
+        "wall_s": t2 - t0,
+    }
+    doc = _json_safe(doc)
+    write_json_atomic(run_dir / METRICS, doc)
+    return doc, {"compare": t1 - t0}
+
+
+def _run_methods(spec: RunSpec, run_dir: Path) -> tuple[dict[str, Any], dict[str, float]]:
+    from nrtool.core.geometry import parse_size
+    from nrtool.experiments import methods_offline as mo
+
+    t0 = time.perf_counter()
+    o = spec.options
+    cfg, items = methods_stage_config(spec.params, spec.overrides)
+    pairs = o.get("pairs")
+    res = mo.run_methods_file(
+        o["input"], cfg, methods=[str(m) for m in o["methods"]],
+        pairs=None if pairs is None else [int(k) for k in pairs],
+        size=parse_size(o["size"]) if o.get("size") else None, method_items=items,
+        seed=spec.seed,
+    )  # fmt: skip
+    arrays: dict[str, Any] = res.arrays()
+    _write_atomic(run_dir / "methods.npz", lambda fh: np.savez_compressed(fh, **arrays))
+    figures = {"event_images.png": mo.event_images_figure, "spikes.png": mo.spikes_figure}
+    for name in mo.FIGURES:
+        fig = figures[name](res)
+
+        def png(fh: Any, fig: Any = fig) -> None:
+            fig.savefig(fh, format="png", dpi=110)
+
+        _write_atomic(run_dir / name, png)
+    t1 = time.perf_counter()
+    doc = {
+        "kind": "methods",
+        "input": str(o["input"]),
+        "methods": list(res.methods),
+        "pairs": list(res.pairs),
+        "metrics": mo.methods_metrics(res),
+        "figures": list(mo.FIGURES),
+        "wall_s": t1 - t0,
+    }
+    doc = _json_safe(doc)
+    write_json_atomic(run_dir / METRICS, doc)
+    return doc, dict(res.timings_s)
+
+
 _KINDS: dict[str, Callable[[RunSpec, Path], tuple[dict[str, Any], dict[str, float]]]] = {
     "trials": _run_trials,
     "snn": _run_snn,
     "emulate": _run_emulate,
+    "compare": _run_compare,
+    "methods": _run_methods,
 }

@@ -62,6 +62,7 @@ __all__ = [
     "paper_scenarios",
     "task_variables",
     "unseen_grid_draw",
+    "with_obstacles_away",
 ]
 
 Role = Literal["pre-tuning", "tuning", "validation", "testing", "grid", "custom"]
@@ -336,6 +337,26 @@ def grid_scenarios() -> tuple[Scenario, ...]:
             )
             out.append(sc.model_copy(update={"description": sc.label()}))
     return tuple(out)
+
+
+def with_obstacles_away(spec: Any, distance_m: float = 3.0) -> Any:
+    """A trial spec with every obstacle (and its scripted path) moved ``distance_m`` in +x, +y.
+
+    The background check: the camera then sees the scene without the obstacle, so what the SNN
+    still receives comes from the background (ego-motion edges) alone.
+    """
+
+    def move(p: tuple[float, float, float]) -> tuple[float, float, float]:
+        return (p[0] + distance_m, p[1] + distance_m, p[2])
+
+    moved = []
+    for ob in spec.scene.obstacles:
+        upd: dict[str, Any] = {"position": move(ob.position)}
+        if ob.motion is not None:
+            upd["motion"] = ob.motion.model_copy(update={"end": move(ob.motion.end)})
+        moved.append(ob.model_copy(update=upd))
+    scene = spec.scene.model_copy(update={"obstacles": tuple(moved)})
+    return spec.model_copy(update={"scene": scene})
 
 
 def unseen_grid_draw(seed: int, per_task: int) -> tuple[str, ...]:

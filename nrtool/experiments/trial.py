@@ -30,6 +30,7 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -47,13 +48,18 @@ from nrtool.plan.protocols import Feedback, ZeroFeedback
 __all__ = [
     "FEEDBACKS",
     "PERCEPTION_FIELDS",
+    "PERCEPTION_STAGES",
     "TRAJECTORY_FORMAT",
+    "TrialSetup",
+    "build_trial",
     "check_output_dir",
     "compute_table",
+    "perception_call_stats",
     "plot_trajectory",
     "read_perception_h5",
     "read_trajectory_h5",
     "replay_trial",
+    "run_setup",
     "write_trajectory_h5",
 ]
 
@@ -377,6 +383,96 @@ def _ratios(m: Mapping[str, Any], b: Mapping[str, Any]) -> dict[str, float]:
     return out
 
 
+@dataclass(frozen=True, slots=True)
+class TrialSetup:
+    """Everything one closed-loop trial needs, built by :func:`build_trial`.
+
+    Attributes:
+        scenario: the scenario (obstacles moved away when ``obstacles_away``).
+        spec: its :class:`nrtool.sim.loop.TrialSpec`.
+        loop: the :class:`nrtool.sim.loop.LoopConfig` to run it with.
+        feedback: the φ source (a fresh one: call :func:`run_setup` once per setup).
+        feedback_name: the name it was built from (``none``, ``snn`` …).
+        resolved: the resolved parameter set (loop and feedback configs, set name).
+        seed: the trial's root seed.
+    """
+
+    scenario: Scenario
+    spec: Any
+    loop: Any
+    feedback: Feedback
+    feedback_name: str
+    resolved: Any
+    seed: int
+
+    @property
+    def perceptive(self) -> bool:
+        """Whether the feedback looks at the camera (everything but ``none``)."""
+        return self.feedback_name.strip().lower() != "none"
+
+
+_BUILTIN_PERCEPTION = ("snn", "raw-events", "random-events")
+
+
+def build_trial(
+    scenario: Scenario,
+    feedback: str = "none",
+    params: str | Path | None = None,
+    seed: int = 0,
+    *,
+    overrides: Sequence[str] = (),
+    method: str | None = None,
+    feedback_options: Mapping[str, Any] | None = None,
+    record: bool = False,
+    obstacles_away: bool = False,
+) -> TrialSetup:
+    """Resolve a scenario, a feedback mode and a parameter set into one runnable trial.
+
+    The one place where a trial is put together: ``nrtool replay-trial``, the recipe runner,
+    ``nrtool bench trial`` and the tests all call it, so they run the same thing.
+
+    Args:
+        scenario: what to run.
+        feedback: a name in :data:`FEEDBACKS`.
+        params: a named parameter set or a TOML file (None: ``paper-sim``).
+        seed: root seed of the trial.
+        overrides: dotted ``--set`` items on top of ``params``.
+        method: emulation method, overriding the set's.
+        feedback_options: options of a third-party feedback factory (the built-in perception
+            modes take their config from ``params``/``overrides``).
+        record: keep the presented event images (for ``recording.h5``).
+        obstacles_away: move every obstacle 3 m away (the background check).
+
+    Raises:
+        ConfigError: a bad parameter set, override or feedback name.
+    """
+    from nrtool.experiments.params import resolve_params
+    from nrtool.experiments.scenarios import with_obstacles_away
+
+    resolved = resolve_params(params, overrides, method=method)
+    name = feedback.strip().lower()
+    opts: dict[str, Any] = dict(feedback_options or {})
+    if name in _BUILTIN_PERCEPTION:
+        opts = {"config": resolved.feedback, "record": record}
+    fb = FEEDBACKS.get(feedback)(seed, opts)
+    spec = scenario.trial_spec()
+    if obstacles_away:
+        spec = with_obstacles_away(spec)
+    return TrialSetup(scenario, spec, resolved.loop, fb, feedback, resolved, seed)
+
+
+def run_setup(setup: TrialSetup, asset_dir: Path | None = None, **loop_updates: Any) -> Any:
+    """Run a built trial (:func:`nrtool.sim.loop.run_trial`); ``loop_updates`` patch the loop.
+
+    Returns:
+        The :class:`nrtool.sim.loop.TrialResult`.
+    """
+    from nrtool.sim.loop import run_trial
+
+    cfg = setup.loop.model_copy(update=loop_updates) if loop_updates else setup.loop
+    return run_trial(setup.spec, cfg, setup.feedback, seed=setup.seed, asset_dir=asset_dir)
+
+
 def replay_trial(
     scenario: Scenario,
     out_dir: Path,
@@ -395,6 +491,7 @@ def replay_trial(
     run_baseline: bool = False,
     force: bool = False,
     compression: str = "blosc-lz4",
+    obstacles_away: bool = False,
 ) -> dict[str, Any]:
     """Run one trial and write its artefacts (module docstring).
 
@@ -419,6 +516,7 @@ def replay_trial(
             into ``baseline/`` and compare with it.
         force: overwrite a finished ``out_dir``.
         compression: HDF5 column filter of ``recording.h5`` (blosc-lz4, gzip or none).
+        obstacles_away: move every obstacle 3 m away (the background check).
 
     Returns:
         The content of ``metrics.json``.
@@ -427,27 +525,24 @@ def replay_trial(
         ConfigError: bad parameter set or override.
         WriterError: ``out_dir`` holds a finished trial and ``force`` is False.
     """
-    from nrtool.experiments.params import resolve_params
     from nrtool.metrics.trajectory import trial_metrics
     from nrtool.plan.dmp import Dmp
-    from nrtool.sim.loop import run_trial
 
-    resolved = resolve_params(params, overrides, method=method)
+    setup = build_trial(
+        scenario, feedback, params, seed, overrides=overrides, method=method,
+        feedback_options=feedback_options, record=record or video, obstacles_away=obstacles_away,
+    )  # fmt: skip
     check_output_dir(out_dir, force)
     base_traj = _load_baseline(baseline) if baseline is not None else None
-    cfg = resolved.loop
-    perceptive = feedback.strip().lower() != "none"
-    opts: dict[str, Any] = dict(feedback_options or {})
-    if perceptive and feedback.strip().lower() in ("snn", "raw-events", "random-events"):
-        opts = {"config": resolved.feedback, "record": record or video}
-    factory = FEEDBACKS.get(feedback)
-    fb = factory(seed, opts)
+    resolved = setup.resolved
+    cfg = setup.loop
+    perceptive = setup.perceptive
+    fb = setup.feedback
     want_frames = (record and perceptive) or video
-    run_cfg = cfg.model_copy(
-        update={"record_frames": cfg.record_frames or want_frames, "render_all_ticks": video}
+    spec = setup.spec
+    result = run_setup(
+        setup, asset_dir, record_frames=cfg.record_frames or want_frames, render_all_ticks=video
     )
-    spec = scenario.trial_spec()
-    result = run_trial(spec, run_cfg, fb, seed=seed, asset_dir=asset_dir)
     traj = _with_meta(
         result.trajectory,
         {
@@ -456,6 +551,7 @@ def replay_trial(
             "feedback": feedback,
             "params": resolved.source,
             "delta_g": cfg.motion.delta_g,
+            **({"obstacles_away": True} if obstacles_away else {}),
         },
     )
     metrics = trial_metrics(traj, delta_g=cfg.motion.delta_g)
@@ -472,6 +568,14 @@ def replay_trial(
         "meta": dict(traj.meta),
     }
     if perceptive:
+        shown = [r for r in result.feedback_info if r.get("presented", 0.0) > 0]
+        for key, col in (
+            ("input_pixels", "n_input_pixels"),
+            ("obstacle_points", "n_obstacle_points"),
+        ):
+            vals = [float(r.get(col, 0.0)) for r in shown]
+            # per presentation: what reached the SNN and what the decoder called obstacle
+            metrics[f"{key}_mean"] = float(np.mean(vals)) if vals else 0.0
         doc["perception_times"] = perception_call_stats(result.feedback_info)
         doc["feedback_config"] = resolved.feedback.model_dump(mode="json")
         doc["perception_calls"] = len(result.feedback_info)

@@ -193,7 +193,7 @@ class Dmp:
             w = np.where(np.abs(k)[:, None] > 1e-5, w / k[:, None], w)
         self.w = np.nan_to_num(w)
         self.reset()
-        return self.w.copy()
+        return np.asarray(self.w, np.float64).copy()
 
     def _canonical_rollout(self, n: int) -> NDArray[np.float64]:
         cfg = self.config

@@ -9,7 +9,7 @@ mean ± std and interval cells, units in the headers). Column orders are fixed.
   .wilson_interval`), means (± std) of T, l_Y, N_collisions, d_G and the mean speed, the share of
   ζ̇ samples inside ±2 deg/s, bootstrap 95 % intervals of the mean T and l_Y (CSV), and the
   ratios T/T_base and l_Y/l_base against the baseline (feedback ``none``) of the same scenario
-  (ratios of the means, as :mod:`nrtool.experiments.fidelity` reports them). A row ``all``
+  (ratios of the means, as the paper reports them). A row ``all``
   per feedback pools every scenario.
 * :func:`compute_table` — per stage and feedback mode: the mean wall time per call (mean and std
   over runs) and the stage's share of the run's compute, like the paper's table of mean
@@ -65,6 +65,13 @@ SUMMARY_METRICS: dict[str, tuple[tuple[str, str], ...]] = {
         ("synops_mean", "synops"),
         ("phi_ee_norm_mean", "|φ| mean"),
         ("snn_ms_median", "SNN [ms]"),
+    ),
+    "trials": (
+        ("input_pixels_mean", "SNN input px"),
+        ("obstacle_points_mean", "obstacle points"),
+        ("S", "S"),
+        ("N_collisions", "N_coll"),
+        ("T", "T [s]"),
     ),
     "emulate": (
         ("n_events", "events"),
@@ -365,7 +372,9 @@ def summary_table(df: pd.DataFrame, by: Sequence[str] | None = None) -> TableDoc
 
     kinds = sorted({str(k) for k in df["kind"]})
     if len(kinds) != 1 or kinds[0] not in SUMMARY_METRICS:
-        msg = f"summary table: needs runs of one kind, snn or emulate; got {', '.join(kinds)}"
+        msg = (
+            f"summary table: needs runs of one kind, trials, snn or emulate; got {', '.join(kinds)}"
+        )
         raise ConfigError(msg)
     kind = kinds[0]
     keys = _extra_keys(df, by, ())
@@ -392,7 +401,11 @@ def summary_table(df: pd.DataFrame, by: Sequence[str] | None = None) -> TableDoc
             _pm(m, s, digits)
             for m, s in zip(numeric[f"{c}_mean"], numeric[f"{c}_std"], strict=True)
         ]
-    title = {"snn": "Offline SNN runs", "emulate": "Emulation runs"}[kind]
+    title = {
+        "snn": "Offline SNN runs",
+        "emulate": "Emulation runs",
+        "trials": "Closed-loop trials",
+    }[kind]
     return TableDoc("summary", title, numeric, pd.DataFrame(disp_cols))
 
 

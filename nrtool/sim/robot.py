@@ -198,14 +198,14 @@ def rotvec_from_matrix(m: ArrayLike) -> NDArray[np.float64]:
     ang = math.acos(cos)
     w = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
     if ang < 1e-9:
-        return 0.5 * w
+        return np.asarray(0.5 * w, np.float64)
     if math.pi - ang < 1e-6:
         # near π: axis from the largest diagonal entry of (R + I)/2
         b = (r + np.eye(3)) / 2.0
         i = int(np.argmax(np.diag(b)))
         axis = b[:, i] / math.sqrt(max(float(b[i, i]), 1e-12))
-        return axis * ang
-    return w * (ang / (2.0 * math.sin(ang)))
+        return np.asarray(axis * ang, np.float64)
+    return np.asarray(w * (ang / (2.0 * math.sin(ang))), np.float64)
 
 
 def _segment_origin(

@@ -296,7 +296,7 @@ class SceneBuilder:
                 pb.GEOM_MESH, fileName=path, meshScale=scale, physicsClientId=cid
             )
         else:  # pragma: no cover - Literal exhausts the cases
-            msg = f"unknown obstacle shape {spec.shape!r}"
+            msg = f"unknown obstacle shape {spec.shape!r}"  # type: ignore[unreachable]
             raise SimError(msg)
         if vis < 0 or col < 0:
             msg = f"pybullet could not create the {spec.shape} obstacle"

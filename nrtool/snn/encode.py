@@ -247,7 +247,7 @@ def encode(
         msg = f"rates must be (C, H, W) or (B, C, H, W), got shape {r.shape}"
         raise ValueError(msg)
     if mode not in ("bindsnet", "bernoulli"):
-        msg = f"poisson mode must be 'bindsnet' or 'bernoulli', got {mode!r}"
+        msg = f"poisson mode must be 'bindsnet' or 'bernoulli', got {mode!r}"  # type: ignore[unreachable]
         raise ValueError(msg)
     b = r.shape[0]
     flat = np.ascontiguousarray(r.reshape(b, -1))

@@ -1,7 +1,8 @@
 """Qualitative fidelity facts of the closed loop (the paper's Task 1–4 claims, in miniature).
 
-The full protocol (``python -m nrtool.experiments.fidelity``) is far too long for the test suite;
-these tests check the facts it rests on with a few trials each.
+The full protocol (``make reproduce``: ``recipes/paper/*.toml`` through ``nrtool run`` and
+``nrtool report paper``) is far too long for the test suite; these tests check the facts it
+rests on with a few trials each.
 """
 
 import json
@@ -13,7 +14,7 @@ import pytest
 from nrtool.experiments.params import resolve_params
 from nrtool.experiments.replay import replay_recording
 from nrtool.experiments.scenarios import get_scenario
-from nrtool.experiments.trial import FEEDBACKS
+from nrtool.experiments.trial import FEEDBACKS, build_trial, run_setup
 from nrtool.metrics import trial_metrics
 from nrtool.sim.loop import run_trial
 
@@ -23,11 +24,9 @@ DATASET = Path(__file__).resolve().parents[2] / "datasets" / "synthetic" / "tria
 
 
 def _trial(sid, feedback, seed=0, params="tuned_task1_v3", overrides=()):
-    res = resolve_params(params, overrides)
-    opts = {"config": res.feedback} if feedback != "none" else {}
-    fb = FEEDBACKS.get(feedback)(seed, opts)
-    r = run_trial(get_scenario(sid).trial_spec(), res.loop, fb, seed=seed)
-    return r.trajectory, trial_metrics(r.trajectory, delta_g=res.loop.motion.delta_g)
+    setup = build_trial(get_scenario(sid), feedback, params, seed, overrides=overrides)
+    r = run_setup(setup)
+    return r.trajectory, trial_metrics(r.trajectory, delta_g=setup.loop.motion.delta_g)
 
 
 @pytest.mark.parametrize("sid", ["12", "17", "22", "27"])  # one testing scenario per task
@@ -135,16 +134,31 @@ def test_phi_points_away_from_an_approaching_obstacle_end_to_end(offset, axis, s
     assert np.all(tr.phi_decoded[:, 0] == 0)
 
 
+def background_check(sid, params, t_max_s):
+    """Mean SNN input pixels per presentation with the obstacle and with it moved away.
+
+    The decoder gain is ≈ 0 (C_δ = 1e-4), so both runs follow the unperturbed path; the recipe
+    ``recipes/background_check.toml`` runs the same check through ``nrtool run``.
+    """
+    out = {}
+    for label, away in (("obstacle", False), ("background", True)):
+        setup = build_trial(
+            get_scenario(sid), "snn", params, 0, obstacles_away=away,
+            overrides=("decode.pf.c_delta=0.0001", f"motion.timeout_s={t_max_s}"),
+        )  # fmt: skip
+        info = [i for i in run_setup(setup).feedback_info if "n_input_pixels" in i]
+        out[f"{label}_input_pixels"] = float(np.mean([i["n_input_pixels"] for i in info]))
+    return out
+
+
 def test_tuned_task1_v3_removes_the_store_background_but_not_the_obstacle():
     # The mechanism behind tuned_task1_v3 (NOTE.md round 4): s_BE = 2 at 320×240 erodes the far
     # shelves' sub-2-px ego-motion edges, so without the obstacle the SNN gets no input, while
     # the red box still gives some; at 160×120 without erosion the shelves give as much as the box.
-    from nrtool.experiments.fidelity import background_check
-
-    (v3,) = background_check(["1"], "tuned_task1_v3", t_max_s=1.5)
+    v3 = background_check("1", "tuned_task1_v3", t_max_s=1.5)
     assert v3["background_input_pixels"] == 0
     assert v3["obstacle_input_pixels"] > 10
-    (v2,) = background_check(["1"], "tuned_task1_v2", t_max_s=1.5)
+    v2 = background_check("1", "tuned_task1_v2", t_max_s=1.5)
     assert v2["background_input_pixels"] > 50
 
 
@@ -164,8 +178,6 @@ def test_the_task2_obstacle_is_seen_before_it_reaches_the_path():
     # Round 4 of NOTE.md: with the straight (0°) crossing the obstacle entered the camera's view
     # only inside the 0.1 m near plane, so the SNN got no input at all; on the 45° diagonal it
     # is in view while it approaches. Grid scenario (not a testing one), v2 = no erosion.
-    from nrtool.experiments.fidelity import background_check
-
-    (row,) = background_check(["t2-empty-buckyball-white-medium"], "tuned_task1_v2", t_max_s=3.0)
+    row = background_check("t2-empty-buckyball-white-medium", "tuned_task1_v2", t_max_s=3.0)
     assert row["background_input_pixels"] == 0
     assert row["obstacle_input_pixels"] > 20

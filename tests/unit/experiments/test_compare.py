@@ -166,3 +166,22 @@ def test_write_results_files_and_refusal(bar, tmp_path: Path) -> None:  # type: 
     with pytest.raises(WriterError, match="--force"):
         cmp.write_results(res, out)
     cmp.write_results(res, out, force=True)
+
+
+def test_a_file_reference_keeps_the_events_of_the_last_interval(bar, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    # An emulated reference stamps every event of interval (t_{n-1}, t_n] with t_n, the last
+    # frame time; reading the reference up to t_n exclusive used to drop that whole interval.
+    from nrtool.io.hdf5 import Hdf5EventWriter
+
+    ref = _events(bar, "m1")
+    last = int(bar.t[-1])
+    assert np.count_nonzero(ref.t == last) > 0
+    path = tmp_path / "ref.h5"
+    with Hdf5EventWriter(path, bar.geometry, {"source": "test"}) as wr:
+        wr.write_events(ref)
+        wr.write_frames(bar)
+    res = cmp.compare_methods(path, methods=["m1"])
+    m = res.summary["methods"]["m1"]
+    assert m["agreement"]["count_ratio"] == 1.0
+    assert m["agreement"]["corr"] == pytest.approx(1.0)
+    assert int(res.reference.n_events[-1]) == np.count_nonzero(ref.t == last)  # type: ignore[union-attr]

@@ -8,6 +8,7 @@ from nrtool.experiments.replay import load_pose_recording, replay_recording
 from nrtool.experiments.scenarios import get_scenario
 from nrtool.experiments.trial import (
     PERCEPTION_FIELDS,
+    PERCEPTION_STAGES,
     read_perception_h5,
     read_trajectory_h5,
     replay_trial,
@@ -59,8 +60,11 @@ def test_snn_trial_is_bit_identical_for_the_same_seed(tmp_path, assets):
     assert a["metrics"] == b["metrics"]
     pa = read_perception_h5(tmp_path / "a" / "trajectory.h5")
     pb = read_perception_h5(tmp_path / "b" / "trajectory.h5")
+    timed = {f"{k}_s" for k in PERCEPTION_STAGES}  # wall-clock times: never identical
     for k in PERCEPTION_FIELDS:
-        np.testing.assert_array_equal(pa[k], pb[k])
+        if k not in timed:
+            np.testing.assert_array_equal(pa[k], pb[k])
+    assert all(np.nanmin(pa[k]) >= 0 for k in timed)
     assert np.nansum(pa["n_spikes"]) > 0
     pc = read_perception_h5(tmp_path / "c" / "trajectory.h5")
     assert not np.array_equal(pa["n_spikes"], pc["n_spikes"])  # Poisson and noise follow it
@@ -102,7 +106,12 @@ def test_outputs_read_back_and_from_recording_matches(tmp_path, assets):
     assert plain["trajectory_sha256"] == doc["trajectory_sha256"]
     # kinematic replay of the recorded joint states gives the live metrics exactly
     rep = replay_recording(out / "trajectory.h5", tmp_path / "rep", asset_dir=assets, plot=False)
-    assert rep["metrics"] == doc["metrics"]
+    # the trajectory metrics bit for bit; the perception means need the live feedback
+    assert set(doc["metrics"]) - set(rep["metrics"]) == {
+        "input_pixels_mean",
+        "obstacle_points_mean",
+    }
+    assert rep["metrics"] == {k: doc["metrics"][k] for k in rep["metrics"]}
     assert rep["overlap_agreement"] == 1.0
     live = read_trajectory_h5(out / "trajectory.h5")
     assert live.meta["scenario"] == "12"
