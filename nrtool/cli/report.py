@@ -1,4 +1,4 @@
-"""``nrtool report table|plot RUN_DIR...``: tables and figures from run directories."""
+"""``nrtool report table|plot|paper RUN_DIR...``: tables and figures from run directories."""
 
 from __future__ import annotations
 
@@ -14,6 +14,8 @@ from nrtool.cli._options import ForceOpt, console
 if TYPE_CHECKING:
     import pandas as pd
     from matplotlib.figure import Figure
+
+    from nrtool.reporting.paper import PaperReport
 
 __all__ = ["register"]
 
@@ -194,9 +196,169 @@ def plot_cmd(
     )
 
 
+def _environment() -> dict[str, object]:
+    """The reporting machine for the report's manifest (SOURCE_DATE_EPOCH fixes created_at)."""
+    from datetime import UTC, datetime
+
+    from nrtool import __version__
+    from nrtool.experiments.manifest import git_revision, machine_info, now_utc, package_versions
+
+    epoch = os.environ.get("SOURCE_DATE_EPOCH", "").strip()
+    created = now_utc()
+    if epoch.isdigit():  # reproducible builds' convention: the same inputs, the same bytes
+        created = datetime.fromtimestamp(int(epoch), UTC).isoformat(timespec="seconds")
+    return {
+        "nrtool_version": __version__,
+        "git": git_revision(),
+        "machine": machine_info(),
+        "packages": package_versions(),
+        "created_at": created,
+    }
+
+
+PaperInputs = Annotated[
+    list[Path],
+    typer.Argument(
+        metavar="RECIPE.toml|RUN_DIR...",
+        help="Recipe files of recipes/paper/ (their runs are looked up under --runs-root), "
+        "recipe directories of nrtool run, run directories, or folders above them.",
+        show_default=False,
+    ),
+]
+
+
+def resolve_paper_inputs(
+    inputs: list[Path], *, quick: bool = False, runs_root: Path | None = None
+) -> list[Path]:
+    """Turn recipe files into their recipe directories; keep folders as they are.
+
+    A recipe ``R.toml`` stands for ``<runs_root>/<name>/<hash>`` (``nrtool run``'s default
+    directory; ``quick``: its ``_quick`` variant). One whose directory does not exist gives a
+    one-line warning (its table is then "not run"), naming other hashes of the recipe found
+    there (an edited recipe or another nrtool version).
+
+    Raises:
+        RecipeError: a recipe file that does not parse.
+        ReaderError: no input left that exists.
+    """
+    import warnings
+
+    from nrtool.errors import ReaderError
+    from nrtool.experiments.recipe import load_recipe, recipe_hash
+    from nrtool.experiments.runner import default_out_dir
+    from nrtool.reporting.paper import PaperReportWarning
+
+    out: list[Path] = []
+    missing: list[str] = []
+    for p in inputs:
+        if p.suffix.lower() != ".toml" or p.is_dir():
+            out.append(p)
+            continue
+        rec = load_recipe(p, quick=quick)
+        d = default_out_dir(rec, recipe_hash(rec), runs_root)
+        if d.is_dir():
+            out.append(d)
+            continue
+        others = (
+            sorted(q.name for q in d.parent.iterdir() if q.is_dir()) if d.parent.is_dir() else []
+        )
+        hint = f"; other hashes there: {', '.join(others)}" if others else ""
+        warnings.warn(
+            f"{p}: no runs at {d} (run: nrtool run {p}{' --quick' if quick else ''}){hint}",
+            PaperReportWarning,
+            stacklevel=2,
+        )
+        missing.append(str(p))
+    if not out:
+        msg = f"no runs for any of the recipes {', '.join(missing)}"
+        raise ReaderError(msg)
+    return out
+
+
+def paper_cmd(
+    inputs: PaperInputs,
+    output: Annotated[
+        Path,
+        typer.Option(
+            "-o",
+            "--output",
+            help="Folder for the report (index.html, tables, figures).",
+            show_default=False,
+        ),
+    ],
+    quick: Annotated[
+        bool,
+        typer.Option("--quick", help="Recipe files stand for their quick variant (<name>_quick)."),
+    ] = False,
+    runs_root: Annotated[
+        Path | None,
+        typer.Option(
+            "--runs-root",
+            help="Where nrtool run put the recipe directories of recipe files "
+            "[default: reports/runs].",
+            show_default=False,
+        ),
+    ] = None,
+    force: ForceOpt = False,
+) -> None:
+    """The paper's tables beside the paper's values: index.html, tables.md/.tex, results.json.
+
+    Each table comes from the runs of recipe paper-<id> (or paper-<id>_quick): testing,
+    methods_s30, decoding_s25, seeds_s31, compute_times, real_vs_emulated, methods_offline and
+    unseen_grid; a table without runs is listed as not run. Success rates carry Wilson 95 %
+    intervals, means percentile-bootstrap ones (seeded: the same runs give the same report),
+    and every paper cell a verdict. Existing report files in the folder are replaced only with
+    --force.
+    """
+    from nrtool.cli._paths import Out, check_paths
+    from nrtool.experiments.trial import read_perception_h5, read_trajectory_h5
+    from nrtool.reporting.paper import (
+        OUTPUT_NAMES,
+        TABLE_IDS,
+        build_paper_report,
+        write_paper_report,
+    )
+
+    outs = [Out("-o", output, folder=True, names=OUTPUT_NAMES)]
+    check_paths(_inputs(inputs), outs, force=force)
+    run_dirs = resolve_paper_inputs(inputs, quick=quick, runs_root=runs_root)
+    check_paths(_inputs(run_dirs), outs, force=force)
+    report = build_paper_report(
+        run_dirs,
+        environment=_environment(),
+        read_trajectory=read_trajectory_h5,
+        read_perception=read_perception_h5,
+    )
+    paths = write_paper_report(report, output, force=force)
+    _print_paper_summary(report, TABLE_IDS, paths, output)
+
+
+def _print_paper_summary(
+    report: PaperReport, ids: tuple[str, ...], paths: list[Path], out: Path
+) -> None:
+    from rich.table import Table
+
+    tab = Table(title=f"nrtool report paper → {out}", title_justify="left")
+    for col in ("table", "status", "runs", "rows", "recipe directory"):
+        tab.add_column(col, justify="right" if col in ("runs", "rows") else "left")
+    for tid in ids:
+        meta = report.manifest["tables"][tid]
+        dirs = ", ".join(str(d["path"] or d["recipe_name"]) for d in meta["recipe_dirs"]) or "–"
+        ok = meta["status"] == "ok"
+        tab.add_row(tid, "ok" if ok else "[red]not run[/red]", str(meta["runs"]) if ok else "–",
+                    str(len(report.tables[tid])), dirs)  # fmt: skip
+    con = console()
+    con.print(tab)
+    n_png = sum(p.suffix == ".png" for p in paths)
+    others = ", ".join(p.name for p in paths if p.suffix != ".png")
+    con.print(f"{len(paths)} files in {out}: {others} and {n_png} figures", highlight=False,
+              soft_wrap=True)  # fmt: skip
+
+
 def register(app: typer.Typer) -> None:
     """Add the ``nrtool report`` group."""
     group = typer.Typer(help="Tables and figures from run directories.", no_args_is_help=True)
     group.command("table", no_args_is_help=True)(table_cmd)
     group.command("plot", no_args_is_help=True)(plot_cmd)
+    group.command("paper", no_args_is_help=True)(paper_cmd)
     app.add_typer(group, name="report")

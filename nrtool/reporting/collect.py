@@ -18,7 +18,13 @@ Columns (:func:`collect_runs`):
   ``obstacle_points_mean`` … for ``snn``, ``n_events`` … for ``emulate``); booleans as 0/1,
   strings kept (``reason``);
 * times — ``wall_s`` and, per stage of ``compute_times``, ``time.<stage>.mean_s``,
-  ``time.<stage>.total_s``, ``time.<stage>.calls`` and ``time.<stage>.share``.
+  ``time.<stage>.total_s``, ``time.<stage>.calls`` and ``time.<stage>.share``; for trials
+  with per-call perception times (``metrics.json`` ``perception_times``), per condition
+  (``all``, ``no_input``) and stage (``emulate``, ``snn``, ``decode``, ``total``)
+  ``ptime.<condition>.<stage>.calls``, ``….mean_s`` and ``….std_s`` (seconds per call, std
+  with ddof 1);
+* for the kinds without an option table in the manifest (``compare``, ``methods``): the
+  top-level scalars ``input`` and ``calibrate`` of ``metrics.json`` when the options lack them.
 
 Damaged runs: a run whose ``metrics.json`` or ``manifest.json`` is not valid JSON, not an
 object, or holds a section of the wrong type (``metrics``, ``compute_times``, ``params``,
@@ -161,6 +167,7 @@ def _load_run(run_dir: Path) -> tuple[dict[str, Any], list[str]]:
     seeds = _section(mpath, man, "seeds")
     metrics = _section(dpath, doc, "metrics")
     compute = _section(dpath, doc, "compute_times")
+    ptimes = _section(dpath, doc, "perception_times")
     parts = {part: _section(mpath, params, part) for part in ("options", "values", "axes")}
     row["recipe"] = man.get("recipe_name") if man else None
     row["recipe_hash"] = man.get("recipe_hash") if man else None
@@ -186,6 +193,9 @@ def _load_run(run_dir: Path) -> tuple[dict[str, Any], list[str]]:
         snn = fc.get("snn") if isinstance(fc, Mapping) else None
         if isinstance(snn, Mapping) and "weight_seed" not in row:
             row["weight_seed"] = snn.get("weight_seed")
+    for key in ("input", "calibrate"):
+        if key not in row and doc.get(key) is not None and _scalar(doc.get(key)):
+            row[key] = doc[key]
     metric_keys = []
     for k, v in metrics.items():
         if _scalar(v):
@@ -198,6 +208,14 @@ def _load_run(run_dir: Path) -> tuple[dict[str, Any], list[str]]:
             for field in ("mean_s", "total_s", "calls", "share"):
                 if field in t and _scalar(t[field]):
                     row[f"time.{stage}.{field}"] = t[field]
+    for cond, stages in ptimes.items():
+        if not isinstance(stages, Mapping):
+            continue
+        for stage, t in stages.items():
+            if isinstance(t, Mapping):
+                for field in ("calls", "mean_s", "std_s"):
+                    if _is_number(t.get(field)):
+                        row[f"ptime.{cond}.{stage}.{field}"] = t[field]
     return row, metric_keys
 
 
@@ -206,7 +224,7 @@ def swept_keys(df: pd.DataFrame) -> list[str]:
     skip = {*IDENTITY_COLUMNS, "seed", "task", "input"}
     params: list[str] = []
     for c in df.columns:
-        if c in skip or c.startswith("time.") or c == "wall_s":
+        if c in skip or c.startswith(("time.", "ptime.")) or c == "wall_s":
             continue
         if c in _metric_columns(df):
             continue

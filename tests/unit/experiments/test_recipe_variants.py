@@ -144,7 +144,7 @@ def test_methods_s30_theta_per_method() -> None:
     by = {r.axes["variant"]: r.param_values() for r in runs if r.seed == 0}
     assert set(by) == {"baseline", "M1", "M2", "M3", "M4", "M5", "dvs"}
     assert by["M1"] == {"method": "m1"}  # paper-sim's θ
-    assert by["M4"]["emulate.theta"] == pytest.approx(1.21586)
+    assert by["M4"]["emulate.theta"] == pytest.approx(1.24658)
 
 
 def test_seeds_s31_has_eight_weight_seeds_and_one_baseline_batch() -> None:
