@@ -351,7 +351,10 @@ def replay_recording(
     """
     from nrtool.experiments.trial import (
         check_output_dir,
+        is_trajectory_h5,
+        perception_means,
         plot_trajectory,
+        read_perception_h5,
         write_json,
         write_trajectory_h5,
     )
@@ -363,6 +366,11 @@ def replay_recording(
     dg = float(delta_g if delta_g is not None else meta.get("delta_g", 0.03))
     traj = replay_kinematic(sc, arrays, asset_dir=asset_dir, meta=meta)
     metrics = trial_metrics(traj, delta_g=dg)
+    if is_trajectory_h5(path):
+        # a live trial's perception means come from its /perception table: same numbers
+        perception = read_perception_h5(path)
+        if perception:
+            metrics.update(perception_means(perception))
     doc: dict[str, Any] = {
         "source": str(path),
         "scenario": sc.model_dump(mode="json"),

@@ -55,6 +55,7 @@ __all__ = [
     "check_output_dir",
     "compute_table",
     "perception_call_stats",
+    "perception_means",
     "plot_trajectory",
     "read_perception_h5",
     "read_trajectory_h5",
@@ -291,6 +292,24 @@ def check_output_dir(out_dir: Path, force: bool) -> None:
     if force:
         (out_dir / MARKER).unlink(missing_ok=True)
     remove_stale_partials(out_dir)
+
+
+def perception_means(table: Mapping[str, NDArray[np.float64]]) -> dict[str, float]:
+    """Per-presentation means of what reached the SNN and what the decoder called obstacle.
+
+    Args:
+        table: the ``/perception`` columns (:func:`perception_table` or
+            :func:`read_perception_h5`); calls that presented nothing are left out.
+
+    Returns:
+        ``{"input_pixels_mean", "obstacle_points_mean"}`` (0.0 without presentations).
+    """
+    shown = np.asarray(table.get("presented", ()), np.float64) > 0
+    out = {}
+    for key, col in (("input_pixels", "n_input_pixels"), ("obstacle_points", "n_obstacle_points")):
+        vals = np.asarray(table.get(col, np.zeros(shown.shape)), np.float64)[shown]
+        out[f"{key}_mean"] = float(vals.mean()) if vals.size else 0.0
+    return out
 
 
 def _mean_std(x: NDArray[np.float64]) -> dict[str, Any]:
@@ -568,14 +587,7 @@ def replay_trial(
         "meta": dict(traj.meta),
     }
     if perceptive:
-        shown = [r for r in result.feedback_info if r.get("presented", 0.0) > 0]
-        for key, col in (
-            ("input_pixels", "n_input_pixels"),
-            ("obstacle_points", "n_obstacle_points"),
-        ):
-            vals = [float(r.get(col, 0.0)) for r in shown]
-            # per presentation: what reached the SNN and what the decoder called obstacle
-            metrics[f"{key}_mean"] = float(np.mean(vals)) if vals else 0.0
+        metrics.update(perception_means(perception_table(result.feedback_info)))
         doc["perception_times"] = perception_call_stats(result.feedback_info)
         doc["feedback_config"] = resolved.feedback.model_dump(mode="json")
         doc["perception_calls"] = len(result.feedback_info)

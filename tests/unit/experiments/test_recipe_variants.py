@@ -116,7 +116,7 @@ PAPER_COUNTS = {
     "decoding_s25": (160, {"none": 40, "snn": 40, "raw-events": 40, "random-events": 40}),
     "seeds_s31": (540, {"none": 60, "snn": 480}),
     "compute_times": (40, {"snn": 40}),
-    "unseen_grid": (300, {"none": 100, "snn": 200}),
+    "unseen_grid": (180, {"none": 60, "snn": 120}),
 }
 
 

@@ -106,12 +106,9 @@ def test_outputs_read_back_and_from_recording_matches(tmp_path, assets):
     assert plain["trajectory_sha256"] == doc["trajectory_sha256"]
     # kinematic replay of the recorded joint states gives the live metrics exactly
     rep = replay_recording(out / "trajectory.h5", tmp_path / "rep", asset_dir=assets, plot=False)
-    # the trajectory metrics bit for bit; the perception means need the live feedback
-    assert set(doc["metrics"]) - set(rep["metrics"]) == {
-        "input_pixels_mean",
-        "obstacle_points_mean",
-    }
-    assert rep["metrics"] == {k: doc["metrics"][k] for k in rep["metrics"]}
+    # bit for bit, the perception means included (read from the /perception table)
+    assert {"input_pixels_mean", "obstacle_points_mean"} <= set(rep["metrics"])
+    assert rep["metrics"] == doc["metrics"]
     assert rep["overlap_agreement"] == 1.0
     live = read_trajectory_h5(out / "trajectory.h5")
     assert live.meta["scenario"] == "12"
