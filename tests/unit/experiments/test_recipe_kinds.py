@@ -549,6 +549,6 @@ def test_paper_recipes_validate_and_quick_variants_are_small(realdata: Any) -> N
     mof = REPO / "recipes" / "paper" / "methods_offline.toml"
     runs = validate_recipe(load_recipe(mof))
     assert [Path(r.options["input"]).name for r in runs] == ["recording.h5", "davis.aedat4"]
-    assert "emulate.m4.theta=1.21586" in runs[0].overrides
+    assert "emulate.m4.theta=1.24658" in runs[0].overrides
     quick = validate_recipe(load_recipe(mof, quick=True))
     assert [Path(r.options["input"]).name for r in quick] == ["recording.h5"]
