@@ -237,13 +237,16 @@ def resolve_paper_inputs(
     one-line warning (its table is then "not run"), naming other hashes of the recipe found
     there (an edited recipe or another nrtool version).
 
+    A recipe whose input files are missing on this machine (the real recordings of
+    ``real_vs_emulated`` without ``../shared``) gives a warning too: its table is "not run".
+
     Raises:
         RecipeError: a recipe file that does not parse.
         ReaderError: no input left that exists.
     """
     import warnings
 
-    from nrtool.errors import ReaderError
+    from nrtool.errors import ReaderError, RecipeError
     from nrtool.experiments.recipe import load_recipe, recipe_hash
     from nrtool.experiments.runner import default_out_dir
     from nrtool.reporting.paper import PaperReportWarning
@@ -255,7 +258,15 @@ def resolve_paper_inputs(
             out.append(p)
             continue
         rec = load_recipe(p, quick=quick)
-        d = default_out_dir(rec, recipe_hash(rec), runs_root)
+        try:
+            digest = recipe_hash(rec)
+        except RecipeError as err:
+            # an input of the recipe is not on this machine (real recordings in ../shared):
+            # nothing can have been run from it here, so its table is "not run"
+            warnings.warn(f"{err}; its table is not run", PaperReportWarning, stacklevel=2)
+            missing.append(str(p))
+            continue
+        d = default_out_dir(rec, digest, runs_root)
         if d.is_dir():
             out.append(d)
             continue

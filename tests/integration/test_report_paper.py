@@ -205,6 +205,32 @@ def test_report_paper_resolves_recipe_files(
     assert "testing.toml: no runs at" in err and "no runs for any of the recipes" in err
 
 
+@pytest.mark.filterwarnings("always::nrtool.reporting.paper.PaperReportWarning")
+def test_a_recipe_whose_inputs_are_missing_is_not_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # real_vs_emulated on a machine without ../shared: a warning, never an error
+    from nrtool.experiments.recipe import load_recipe, recipe_hash
+
+    rec = load_recipe(RECIPES / "testing.toml", quick=True)
+    root = tmp_path / "runs"
+    fabricate(root / rec.name / recipe_hash(rec), name=rec.name)
+    missing = tmp_path / "paper-real_vs_emulated.toml"
+    missing.write_text(
+        'name = "paper-real_vs_emulated"\nkind = "compare"\n'
+        '[compare]\ninput = "no/such/davis.aedat4"\n[quick]\n"compare.calibrate" = "none"\n'
+    )
+    out = tmp_path / "report"
+    args = ["report", "paper", "--quick", str(RECIPES / "testing.toml"), str(missing),
+            "--runs-root", str(root), "-o", str(out)]  # fmt: skip
+    assert cli(args) == 0
+    (line,) = [ln for ln in capsys.readouterr().err.splitlines() if "real_vs_emulated" in ln]
+    assert line.startswith("warning: ") and "does not exist; its table is not run" in line
+    doc = json.loads((out / "results.json").read_text())
+    assert doc["manifest"]["tables"]["real_vs_emulated"]["status"] == "not run"
+    assert doc["manifest"]["tables"]["testing"]["status"] == "ok"
+
+
 @pytest.mark.slow
 def test_report_page_in_headless_chromium(tmp_path: Path) -> None:
     if not CHROMIUM.is_file() or shutil.which(str(CHROMIUM)) is None:
