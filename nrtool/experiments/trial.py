@@ -620,6 +620,7 @@ def replay_trial(
             seed,
             resolved,
             compression=compression,
+            renderer=str(traj.meta.get("renderer", "tiny")),
         )
         doc["recording"] = "recording.h5"
     if video and result.frames is not None:
@@ -659,10 +660,12 @@ def write_recording(
     resolved: Any,
     *,
     compression: str = "blosc-lz4",
+    renderer: str = "tiny",
 ) -> Path:
     """Write the rendered frames and the presented event images as nrtool HDF5.
 
-    ``compression`` names the HDF5 column filter (:data:`nrtool.io.hdf5.COMPRESSIONS`).
+    ``compression`` names the HDF5 column filter (:data:`nrtool.io.hdf5.COMPRESSIONS`);
+    ``renderer`` the pybullet renderer that drew the frames (``camera.renderer`` as used).
 
     Events: every non-zero pixel of each presented event image (at the emulator resolution,
     before erosion) becomes one event stamped with its source frame's time — the layout of
@@ -683,7 +686,9 @@ def write_recording(
         "params_json": json.dumps(fcfg.emulate, sort_keys=True),
         "erosion": 0,
         "presentations_t_us": json.dumps([int(p.t_us) for p in presentations]),
-        "renderer": "pybullet TinyRenderer",
+        "renderer": {"tiny": "pybullet TinyRenderer", "egl": "pybullet eglRenderer"}.get(
+            renderer, renderer
+        ),
         "size": f"{w}x{h}",
     }
     with Hdf5EventWriter(path, SensorGeometry(w, h), attrs, compression=compression) as wr:

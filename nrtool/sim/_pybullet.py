@@ -1,4 +1,4 @@
-"""Import pybullet once, without its "pybullet build time" banner.
+"""Import pybullet once, without its "pybullet build time" banner; silence its C-level prints.
 
 The banner is printed to stderr by the C extension at import time, where it would precede every
 CLI error message. File descriptor 2 is pointed at ``/dev/null`` during the import only (C
@@ -11,32 +11,45 @@ import contextlib
 import ctypes
 import os
 import sys
+from collections.abc import Iterator
 from typing import Any
 
 
-def _quiet_import() -> Any:
-    with contextlib.suppress(Exception):
-        sys.stderr.flush()
-    try:
-        saved = os.dup(2)
-    except OSError:  # no fd 2 (embedded interpreters): import normally
-        import pybullet
+@contextlib.contextmanager
+def quiet_stdio(fds: tuple[int, ...] = (1, 2)) -> Iterator[None]:
+    """Point file descriptors ``fds`` at ``/dev/null`` while the block runs (C-level output).
 
-        return pybullet
+    Python-level ``sys.stdout``/``sys.stderr`` are flushed first and C stdio buffers before the
+    descriptors are restored, so nothing printed before or after is lost or reordered.
+    """
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    saved: list[tuple[int, int]] = []
     devnull = os.open(os.devnull, os.O_WRONLY)
     try:
-        os.dup2(devnull, 2)
-        import pybullet
-
+        for fd in fds:
+            try:
+                saved.append((fd, os.dup(fd)))
+            except OSError:  # no such descriptor (embedded interpreters): leave it alone
+                continue
+            os.dup2(devnull, fd)
+        yield
+    finally:
         with contextlib.suppress(Exception):
             ctypes.CDLL(None).fflush(None)
-    finally:
-        os.dup2(saved, 2)
-        os.close(saved)
+        for fd, copy in saved:
+            os.dup2(copy, fd)
+            os.close(copy)
         os.close(devnull)
+
+
+def _quiet_import() -> Any:
+    with quiet_stdio((2,)):
+        import pybullet
     return pybullet
 
 
 pb = _quiet_import()
 
-__all__ = ["pb"]
+__all__ = ["pb", "quiet_stdio"]

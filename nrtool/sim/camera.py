@@ -1,4 +1,4 @@
-"""D435-like wrist camera rendered with TinyRenderer (``simulation.md`` §1.5, §4.2, §5).
+"""D435-like wrist camera rendered by pybullet (``simulation.md`` §1.5, §4.2, §5).
 
 Colour sensor of ``realsense2_description``'s D435: HFOV 69.4°, 4:3 (VFOV 54.9°), 30 Hz,
 clip 0.1–100 m, Gaussian noise σ = 0.007 on a 0–1 scale. nrtool renders directly at 160×120 by
@@ -10,11 +10,34 @@ timestamps (trial time), collected into :class:`~nrtool.core.frames.FrameStream`
 
 Record the renderer, resolution and shadow setting with any result (§5): they change the event
 statistics.
+
+Renderers (``CameraConfig.renderer``):
+
+* ``tiny`` (default) — pybullet's TinyRenderer, a CPU rasteriser; every validated parameter set
+  and every result in ``reports/`` was made with it, and the lighting of :mod:`nrtool.sim.scenes`
+  was calibrated on it (TinyRenderer takes the light direction, colour and coefficients).
+* ``egl`` — pybullet's ``eglRenderer`` plugin (ER_BULLET_HARDWARE_OPENGL): the GPU where there is
+  one, Mesa llvmpipe on a CPU-only machine. Its OpenGL shader ignores the light settings, so the
+  images differ (brighter faces, another sky shade): the event statistics move (measured by
+  ``nrtool bench trial``, ``reports/bench/NOTE.md``) and no parameter set is validated with it.
+  When the plugin cannot start (no libEGL, no device), the camera falls back to ``tiny`` with one
+  warning; :attr:`WristCamera.renderer` says which one rendered.
+
+Pixel noise: ``rint(v + n)`` with ``v`` an integer and ``n ~ N(0, σ)`` equals ``v + rint(n)``, so
+only the distribution of the rounded noise matters; it is drawn from a 2¹⁶-entry inverse-CDF
+table of that discrete distribution (each level's probability exact to 2⁻¹⁶, levels beyond
+±⌈4.3σ⌉ dropped: their total mass is < 2·10⁻⁵), 6× cheaper than drawing and rounding float64
+normals (the table is built once per σ).
 """
 
 from __future__ import annotations
 
+import contextlib
+import functools
+import importlib.util
 import math
+import warnings
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,10 +45,24 @@ from pydantic import Field
 
 from nrtool.core.config import StageConfig
 from nrtool.core.frames import FrameStream
-from nrtool.sim._pybullet import pb
+from nrtool.sim._pybullet import pb, quiet_stdio
 from nrtool.sim.scenes import Lighting
 
-__all__ = ["CameraConfig", "WristCamera", "frames_to_stream"]
+__all__ = [
+    "RENDERERS",
+    "CameraConfig",
+    "WristCamera",
+    "frames_to_stream",
+    "rounded_noise_table",
+    "start_renderer",
+]
+
+Renderer = Literal["tiny", "egl"]
+#: renderer names → pybullet renderer flags (module docstring)
+RENDERERS: dict[str, int] = {
+    "tiny": int(pb.ER_TINY_RENDERER),
+    "egl": int(pb.ER_BULLET_HARDWARE_OPENGL),
+}
 
 
 class CameraConfig(StageConfig):
@@ -39,6 +76,9 @@ class CameraConfig(StageConfig):
     far: float = Field(100.0, gt=0, description="far clip plane [m]")
     noise_std: float = Field(0.007, ge=0, description="Gaussian pixel noise σ (0–1 scale)")
     shadow: bool = Field(False, description="TinyRenderer shadows (≈2× cost)")
+    renderer: Renderer = Field(
+        "tiny", description="pybullet renderer: tiny (TinyRenderer, validated) or egl (plugin)"
+    )
     mount_height: float = Field(0.0725, description="optical centre above the tool axis [m]")
     forward_offset: float = Field(0.0125, description="optical centre ahead of the tool [m]")
 
@@ -57,6 +97,8 @@ class WristCamera:
         config: camera settings.
         lighting: scene lighting.
         rng: generator of the pixel noise (unused when ``noise_std = 0``).
+        renderer: what :func:`start_renderer` returned for this client; None starts
+            ``config.renderer`` now, which for ``egl`` only sees bodies created afterwards.
     """
 
     def __init__(
@@ -65,6 +107,7 @@ class WristCamera:
         config: CameraConfig,
         lighting: Lighting,
         rng: np.random.Generator,
+        renderer: str | None = None,
     ) -> None:
         self.cid = cid
         self.config = config
@@ -75,6 +118,10 @@ class WristCamera:
             fov=c.vfov_deg, aspect=c.width / c.height, nearVal=c.near, farVal=c.far,
             physicsClientId=cid,
         )  # fmt: skip
+        #: the renderer that renders (``egl`` falls back to ``tiny`` when its plugin fails)
+        self.renderer: str = start_renderer(cid, c.renderer) if renderer is None else renderer
+        self._flag = RENDERERS[self.renderer]
+        self._noise = rounded_noise_table(c.noise_std * 255.0) if c.noise_std > 0 else None
 
     def eye(
         self, tool_pos: NDArray[np.float64], tool_rot: NDArray[np.float64]
@@ -110,22 +157,77 @@ class WristCamera:
             eye.tolist(), (eye + fwd).tolist(), up.tolist(), physicsClientId=self.cid
         )
         li = self.lighting
-        _, _, rgba, _, _ = pb.getCameraImage(
-            c.width, c.height, view, self._proj,
-            shadow=int(c.shadow),
-            lightDirection=list(li.direction), lightColor=list(li.color),
-            lightAmbientCoeff=li.ambient, lightDiffuseCoeff=li.diffuse,
-            lightSpecularCoeff=li.specular,
-            renderer=pb.ER_TINY_RENDERER, flags=pb.ER_NO_SEGMENTATION_MASK,
-            physicsClientId=self.cid,
-        )  # fmt: skip
+        # the EGL plugin prints its GL vendor on stdout at every image
+        with quiet_stdio() if self.renderer == "egl" else contextlib.nullcontext():
+            _, _, rgba, _, _ = pb.getCameraImage(
+                c.width, c.height, view, self._proj,
+                shadow=int(c.shadow),
+                lightDirection=list(li.direction), lightColor=list(li.color),
+                lightAmbientCoeff=li.ambient, lightDiffuseCoeff=li.diffuse,
+                lightSpecularCoeff=li.specular,
+                renderer=self._flag, flags=pb.ER_NO_SEGMENTATION_MASK,
+                physicsClientId=self.cid,
+            )  # fmt: skip
         img = np.asarray(rgba, dtype=np.uint8).reshape(c.height, c.width, 4)
-        bgr = np.ascontiguousarray(img[..., 2::-1])
-        if c.noise_std > 0:
-            gen = self.rng if rng is None else rng
-            noise = gen.normal(0.0, c.noise_std * 255.0, size=bgr.shape)
-            bgr = np.clip(np.rint(bgr + noise), 0, 255).astype(np.uint8)
-        return bgr
+        if self._noise is None:
+            return np.ascontiguousarray(img[..., 2::-1])
+        gen = self.rng if rng is None else rng
+        # int16: v + k stays exact for v in 0..255 and |k| ≤ 127 before the clip
+        bgr = img[..., 2::-1].astype(np.int16)
+        u = np.frombuffer(gen.bytes(2 * bgr.size), dtype=np.uint16).reshape(bgr.shape)
+        bgr += self._noise[u]
+        np.clip(bgr, 0, 255, out=bgr)
+        return bgr.astype(np.uint8)
+
+
+@functools.cache
+def rounded_noise_table(sigma: float) -> NDArray[np.int16]:
+    """Inverse-CDF table of ``rint(N(0, sigma))`` indexed by a uniform uint16 (module docstring).
+
+    Args:
+        sigma: noise standard deviation [grey levels], > 0.
+
+    Returns:
+        int16 (65536,): ``table[u]`` for ``u`` uniform on 0..65535 has P(k) = Φ((k+½)/σ) −
+        Φ((k−½)/σ) to within 2⁻¹⁶ per level. Read-only (shared by every camera).
+    """
+    kmax = max(1, math.ceil(8.0 * sigma))
+    ks = np.arange(-kmax, kmax + 1)
+    cdf = np.array([0.5 * (1.0 + math.erf((k + 0.5) / (sigma * math.sqrt(2.0)))) for k in ks])
+    ends = np.rint(cdf * 65536).astype(np.int64)
+    ends[-1] = 65536
+    counts = np.diff(np.concatenate(([0], ends)))
+    table = np.repeat(ks.astype(np.int16), counts)
+    table.setflags(write=False)
+    return table
+
+
+#: renderers whose plugin failed in this process (one warning each)
+_FAILED: set[str] = set()
+
+
+def start_renderer(cid: int, name: str) -> str:
+    """Load what renderer ``name`` needs into client ``cid``; return the one that will render.
+
+    Call it before any body is created: the EGL plugin only mirrors the visual shapes created
+    after it was loaded (bodies created earlier are invisible to it).
+    """
+    if name != "egl":
+        return name
+    if "egl" not in _FAILED:
+        spec = importlib.util.find_spec("eglRenderer")
+        if spec is not None and spec.origin:
+            with quiet_stdio():  # the plugin prints its GL vendor strings on stdout
+                plugin = pb.loadPlugin(spec.origin, "_eglRendererPlugin", physicsClientId=cid)
+            if plugin >= 0:
+                return "egl"
+        _FAILED.add("egl")
+        warnings.warn(
+            "camera.renderer = egl: pybullet's eglRenderer plugin did not start; using tiny",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+    return "tiny"
 
 
 def frames_to_stream(frames: list[NDArray[np.uint8]], t_us: list[int]) -> FrameStream:

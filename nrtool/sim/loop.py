@@ -50,7 +50,7 @@ from nrtool.plan.protocols import Feedback, FeedbackResult, ZeroFeedback
 from nrtool.plan.safety import Variant
 from nrtool.sim._pybullet import pb
 from nrtool.sim.assets import AssetCache
-from nrtool.sim.camera import CameraConfig, WristCamera, frames_to_stream
+from nrtool.sim.camera import CameraConfig, WristCamera, frames_to_stream, start_renderer
 from nrtool.sim.collisions import OverlapCounter, pair_overlaps
 from nrtool.sim.robot import EE_COLLISION_LINKS, ArmConfig, Gen3, write_gen3_urdf
 from nrtool.sim.scenes import SceneBuilder, SceneSpec
@@ -197,13 +197,14 @@ def run_trial(
     calls = dict.fromkeys(STAGES, 0)
     with World(physics_hz=cfg.physics_hz) as world:
         cid = world.cid
+        renderer = start_renderer(cid, cfg.camera.renderer)  # before any body (EGL)
         urdf = write_gen3_urdf(assets.root)
         arm = Gen3(cid, urdf, cfg.arm, base_position=spec.scene.robot_base)
         builder = SceneBuilder(cid, assets)
         scene = builder.build(spec.scene)
         start = np.asarray(spec.start, dtype=np.float64)
         arm.solve_ik(start, TOOL_ROTATION)
-        camera = WristCamera(cid, cfg.camera, scene.lighting, stage_rng(seed, "camera"))
+        camera = WristCamera(cid, cfg.camera, scene.lighting, stage_rng(seed, "camera"), renderer)
         motion_cfg = cfg.motion.model_copy(
             update={"workspace_lo": spec.workspace_lo, "workspace_hi": spec.workspace_hi}
         )
@@ -374,7 +375,7 @@ def run_trial(
             "schedule": cfg.schedule,
             "control": cfg.arm.control,
             "drive": cfg.arm.drive,
-            "renderer": "tiny",
+            "renderer": camera.renderer,
             "resolution": f"{cfg.camera.width}x{cfg.camera.height}",
             "shadow": cfg.camera.shadow,
             "physics_hz": cfg.physics_hz,

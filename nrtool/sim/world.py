@@ -14,7 +14,7 @@ from types import TracebackType
 from typing import Self
 
 from nrtool.errors import SimError
-from nrtool.sim._pybullet import pb
+from nrtool.sim._pybullet import pb, quiet_stdio
 
 __all__ = ["World"]
 
@@ -68,7 +68,8 @@ class World:
     def close(self) -> None:
         """Disconnect (idempotent)."""
         if self.cid >= 0:
-            with contextlib.suppress(pb.error):
+            # quiet: a loaded eglRenderer plugin prints "Destroy EGL OpenGL window." on stdout
+            with contextlib.suppress(pb.error), quiet_stdio():
                 pb.disconnect(physicsClientId=self.cid)
             self.cid = -1
 

@@ -124,3 +124,77 @@ def test_obstacle_motion():
     np.testing.assert_allclose(ob.position_at(1.5), [0.4, 1.0 - 0.36, 0.4])
     np.testing.assert_allclose(ob.position_at(100.0), [0.4, -0.6, 0.4])
     assert ob.motion_end_s == pytest.approx(0.5 + 1.6 / 0.36)
+
+
+def test_rounded_noise_table_matches_the_rounded_gaussian():
+    """The table draws rint(N(0, σ)) exactly (to 2⁻¹⁶ per level): old and new noise agree."""
+    from math import erf, sqrt
+
+    from nrtool.sim.camera import rounded_noise_table
+
+    sigma = 0.007 * 255.0
+    table = rounded_noise_table(sigma)
+    assert table.shape == (65536,)
+    assert table.dtype == np.int16
+    assert not table.flags.writeable
+    levels, counts = np.unique(table, return_counts=True)
+    for k, c in zip(levels, counts, strict=True):
+        p = 0.5 * (erf((k + 0.5) / (sigma * sqrt(2))) - erf((k - 0.5) / (sigma * sqrt(2))))
+        assert abs(c / 65536 - p) <= 2.0 / 65536
+    assert abs(float(np.mean(table))) < 1e-3
+    assert float(np.std(table)) == pytest.approx(sqrt(sigma**2 + 1 / 12), rel=0.01)
+
+
+def test_camera_noise_statistics_and_clipping(asset_dir):
+    scene = SceneSpec(background="empty")
+    clean = _render(asset_dir, scene, noise=0.0).astype(int)
+    noisy = _render(asset_dir, scene, seed=3).astype(int)
+    diff = noisy - clean
+    inner = (clean > 10) & (clean < 245)
+    assert abs(diff[inner].mean()) < 0.05
+    assert diff[inner].std() == pytest.approx(np.sqrt((0.007 * 255) ** 2 + 1 / 12), rel=0.05)
+    assert noisy.min() >= 0
+    assert noisy.max() <= 255
+
+
+def test_renderer_choice_is_validated():
+    with pytest.raises(ValueError, match="renderer"):
+        CameraConfig(renderer="vulkan")
+
+
+def test_egl_falls_back_to_tiny_with_one_warning(monkeypatch):
+    import importlib.util
+
+    from nrtool.sim import camera
+
+    monkeypatch.setattr(camera, "_FAILED", set())
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda n, *a: None if n == "eglRenderer" else real(n, *a)
+    )
+    with World() as world:
+        with pytest.warns(RuntimeWarning, match="eglRenderer"):
+            assert camera.start_renderer(world.cid, "egl") == "tiny"
+        assert camera.start_renderer(world.cid, "egl") == "tiny"  # no second warning
+    assert camera.start_renderer(-1, "tiny") == "tiny"
+
+
+def test_egl_renderer_sees_the_scene(asset_dir):
+    """Started before the bodies (as run_trial does), EGL renders the obstacle."""
+    from nrtool.sim.camera import start_renderer
+
+    ob = ObstacleSpec(shape="buckyball", color="red", position=(0.38, 0.0, 0.4725))
+    images = {}
+    for with_ob in (False, True):
+        with World() as world:
+            name = start_renderer(world.cid, "egl")
+            if name != "egl":
+                pytest.skip("pybullet's eglRenderer plugin does not start here")
+            scene = SceneSpec(background="empty", obstacles=(ob,) if with_ob else ())
+            built = SceneBuilder(world.cid, AssetCache(asset_dir)).build(scene)
+            cfg = CameraConfig(renderer="egl", noise_std=0.0)
+            cam = WristCamera(world.cid, cfg, built.lighting, np.random.default_rng(0), name)
+            assert cam.renderer == "egl"
+            images[with_ob] = cam.render(EYE, TOOL_ROTATION).astype(int)
+    changed = np.abs(images[True] - images[False]).max(axis=2) > 40
+    assert 0.05 < changed.mean() < 0.6
