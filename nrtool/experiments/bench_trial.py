@@ -9,9 +9,10 @@ which the ``egl`` renderer uses on a CPU-only machine, gets ``LP_NUM_THREADS=1``
 first trial of the process is a warm-up (numba cache loads, asset generation) and is not timed.
 
 Rows (median over the repetitions), for each parameter set — ``paper-sim`` (the default set,
-``default: true``, camera 320×240) and ``tuned_task1`` (160×120) — and each renderer
-(``camera.renderer``: ``tiny``, pybullet's TinyRenderer, and ``egl``, its eglRenderer plugin;
-:mod:`nrtool.sim.camera`):
+camera 320×240) and ``tuned_task1`` (160×120) — and each renderer (``camera.renderer``,
+:mod:`nrtool.sim.camera`: ``tiny``, pybullet's TinyRenderer; ``raster``, the default, its image
+model in numba; ``egl``, pybullet's eglRenderer plugin); ``default: true`` marks the default
+set with the default renderer:
 
 * ``wall_s`` — the whole trial including scene building; ``baseline_wall_s`` — the TinyRenderer
   trial of the same set in the same run (``baseline``), ``ratio`` = baseline / wall;
@@ -45,8 +46,13 @@ SIM_S = 12.0  # simulated seconds of the benchmark trial
 STAGES = ("render", "emulate", "snn", "decode", "control", "physics", "collision")
 #: (parameter set, is the default) timed by the benchmark
 BENCH_SETS: tuple[tuple[str, bool], ...] = (("paper-sim", True), ("tuned_task1", False))
-RENDERER_NAMES = ("tiny", "egl")
+#: TinyRenderer first: it is every row's baseline
+RENDERER_NAMES = ("tiny", "raster", "egl")
 _STATS = ("events_per_frame", "on_fraction", "input_pixels_obstacle", "input_pixels_away")
+
+
+#: the renderer a trial uses when nothing says otherwise
+DEFAULT_RENDERER = "raster"
 
 
 def _single_thread() -> None:
@@ -62,7 +68,7 @@ def _single_thread() -> None:
 
 
 def trial_once(
-    feedback: str, sim_s: float, params: str | None = "paper-sim", renderer: str = "tiny"
+    feedback: str, sim_s: float, params: str | None = "paper-sim", renderer: str = DEFAULT_RENDERER
 ) -> dict[str, Any]:
     """Run the benchmark trial once; return wall time and the per-stage breakdown."""
     from nrtool.experiments.scenarios import get_scenario
@@ -167,7 +173,7 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
             row = {
                 "trial": f"snn/{renderer}",
                 "params": params,
-                "default": default and renderer == "tiny",
+                "default": default and renderer == DEFAULT_RENDERER,
                 "reps": reps,
                 **row,
                 "baseline": "TinyRenderer, same set, same run",

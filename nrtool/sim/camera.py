@@ -13,9 +13,14 @@ statistics.
 
 Renderers (``CameraConfig.renderer``):
 
-* ``tiny`` (default) — pybullet's TinyRenderer, a CPU rasteriser; every validated parameter set
-  and every result in ``reports/`` was made with it, and the lighting of :mod:`nrtool.sim.scenes`
-  was calibrated on it (TinyRenderer takes the light direction, colour and coefficients).
+* ``raster`` (default) — TinyRenderer's image model drawn by nrtool's numba rasteriser
+  (:mod:`nrtool.sim.raster`): the same pixels as ``tiny`` (identical frames along whole trials
+  of every background, ``tests/unit/sim/test_raster.py``) at 6–10× less time per frame. It draws
+  the scene's bodies (not the arm, which the wrist camera never sees) from a
+  :class:`~nrtool.sim.raster.RasterScene` built after the scene.
+* ``tiny`` — pybullet's TinyRenderer itself, the reference every validated parameter set and
+  the lighting of :mod:`nrtool.sim.scenes` were calibrated on (it takes the light direction,
+  colour and coefficients), and every result in ``reports/`` before issue 11 was made with.
 * ``egl`` — pybullet's ``eglRenderer`` plugin (ER_BULLET_HARDWARE_OPENGL): the GPU where there is
   one, Mesa llvmpipe on a CPU-only machine. Its OpenGL shader ignores the light settings, so the
   images differ (brighter faces, another sky shade): the event statistics move (measured by
@@ -45,7 +50,9 @@ from pydantic import Field
 
 from nrtool.core.config import StageConfig
 from nrtool.core.frames import FrameStream
+from nrtool.errors import SimError
 from nrtool.sim._pybullet import pb, quiet_stdio
+from nrtool.sim.raster import RasterScene
 from nrtool.sim.scenes import Lighting
 
 __all__ = [
@@ -57,9 +64,10 @@ __all__ = [
     "start_renderer",
 ]
 
-Renderer = Literal["tiny", "egl"]
-#: renderer names → pybullet renderer flags (module docstring)
+Renderer = Literal["raster", "tiny", "egl"]
+#: renderer names → pybullet renderer flags (``raster`` does not call pybullet to draw)
 RENDERERS: dict[str, int] = {
+    "raster": -1,
     "tiny": int(pb.ER_TINY_RENDERER),
     "egl": int(pb.ER_BULLET_HARDWARE_OPENGL),
 }
@@ -77,7 +85,8 @@ class CameraConfig(StageConfig):
     noise_std: float = Field(0.007, ge=0, description="Gaussian pixel noise σ (0–1 scale)")
     shadow: bool = Field(False, description="TinyRenderer shadows (≈2× cost)")
     renderer: Renderer = Field(
-        "tiny", description="pybullet renderer: tiny (TinyRenderer, validated) or egl (plugin)"
+        "raster",
+        description="raster (TinyRenderer's images, numba), tiny (TinyRenderer) or egl (plugin)",
     )
     mount_height: float = Field(0.0725, description="optical centre above the tool axis [m]")
     forward_offset: float = Field(0.0125, description="optical centre ahead of the tool [m]")
@@ -99,6 +108,10 @@ class WristCamera:
         rng: generator of the pixel noise (unused when ``noise_std = 0``).
         renderer: what :func:`start_renderer` returned for this client; None starts
             ``config.renderer`` now, which for ``egl`` only sees bodies created afterwards.
+        raster: the scene for the ``raster`` renderer (required by it, ignored otherwise).
+
+    Raises:
+        SimError: ``raster`` without a ``raster`` scene.
     """
 
     def __init__(
@@ -108,6 +121,7 @@ class WristCamera:
         lighting: Lighting,
         rng: np.random.Generator,
         renderer: str | None = None,
+        raster: RasterScene | None = None,
     ) -> None:
         self.cid = cid
         self.config = config
@@ -121,6 +135,10 @@ class WristCamera:
         #: the renderer that renders (``egl`` falls back to ``tiny`` when its plugin fails)
         self.renderer: str = start_renderer(cid, c.renderer) if renderer is None else renderer
         self._flag = RENDERERS[self.renderer]
+        if self.renderer == "raster" and raster is None:
+            msg = "camera.renderer = raster needs the scene (WristCamera(..., raster=RasterScene))"
+            raise SimError(msg)
+        self._raster = raster
         self._noise = rounded_noise_table(c.noise_std * 255.0) if c.noise_std > 0 else None
 
     def eye(
@@ -157,18 +175,22 @@ class WristCamera:
             eye.tolist(), (eye + fwd).tolist(), up.tolist(), physicsClientId=self.cid
         )
         li = self.lighting
-        # the EGL plugin prints its GL vendor on stdout at every image
-        with quiet_stdio() if self.renderer == "egl" else contextlib.nullcontext():
-            _, _, rgba, _, _ = pb.getCameraImage(
-                c.width, c.height, view, self._proj,
-                shadow=int(c.shadow),
-                lightDirection=list(li.direction), lightColor=list(li.color),
-                lightAmbientCoeff=li.ambient, lightDiffuseCoeff=li.diffuse,
-                lightSpecularCoeff=li.specular,
-                renderer=self._flag, flags=pb.ER_NO_SEGMENTATION_MASK,
-                physicsClientId=self.cid,
-            )  # fmt: skip
-        img = np.asarray(rgba, dtype=np.uint8).reshape(c.height, c.width, 4)
+        if self._raster is not None:
+            light = (li.direction, li.color, li.ambient, li.diffuse, li.specular)
+            img = self._raster.render(c.width, c.height, view, self._proj, light)
+        else:
+            # the EGL plugin prints its GL vendor on stdout at every image
+            with quiet_stdio() if self.renderer == "egl" else contextlib.nullcontext():
+                _, _, rgba, _, _ = pb.getCameraImage(
+                    c.width, c.height, view, self._proj,
+                    shadow=int(c.shadow),
+                    lightDirection=list(li.direction), lightColor=list(li.color),
+                    lightAmbientCoeff=li.ambient, lightDiffuseCoeff=li.diffuse,
+                    lightSpecularCoeff=li.specular,
+                    renderer=self._flag, flags=pb.ER_NO_SEGMENTATION_MASK,
+                    physicsClientId=self.cid,
+                )  # fmt: skip
+            img = np.asarray(rgba, dtype=np.uint8).reshape(c.height, c.width, 4)
         if self._noise is None:
             return np.ascontiguousarray(img[..., 2::-1])
         gen = self.rng if rng is None else rng

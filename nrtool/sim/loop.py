@@ -52,6 +52,7 @@ from nrtool.sim._pybullet import pb
 from nrtool.sim.assets import AssetCache
 from nrtool.sim.camera import CameraConfig, WristCamera, frames_to_stream, start_renderer
 from nrtool.sim.collisions import OverlapCounter, pair_overlaps
+from nrtool.sim.raster import raster_scene
 from nrtool.sim.robot import EE_COLLISION_LINKS, ArmConfig, Gen3, write_gen3_urdf
 from nrtool.sim.scenes import SceneBuilder, SceneSpec
 from nrtool.sim.world import World
@@ -204,7 +205,14 @@ def run_trial(
         scene = builder.build(spec.scene)
         start = np.asarray(spec.start, dtype=np.float64)
         arm.solve_ik(start, TOOL_ROTATION)
-        camera = WristCamera(cid, cfg.camera, scene.lighting, stage_rng(seed, "camera"), renderer)
+        raster = (
+            raster_scene(cid, builder.body_textures, skip_bodies=(arm.body,))
+            if renderer == "raster"
+            else None
+        )
+        camera = WristCamera(
+            cid, cfg.camera, scene.lighting, stage_rng(seed, "camera"), renderer, raster
+        )
         motion_cfg = cfg.motion.model_copy(
             update={"workspace_lo": spec.workspace_lo, "workspace_hi": spec.workspace_hi}
         )

@@ -209,6 +209,8 @@ class SceneBuilder:
         self.cid = cid
         self.assets = assets
         self._tex: dict[str, int] = {}
+        #: body → name of the texture put on it (pybullet does not report it back)
+        self.body_textures: dict[int, str] = {}
 
     def texture_id(self, name: str) -> int:
         """Load (once per client) a named texture; returns the pybullet texture id."""
@@ -245,6 +247,7 @@ class SceneBuilder:
             pb.changeVisualShape(
                 body, -1, textureUniqueId=self.texture_id(tex), physicsClientId=self.cid
             )
+            self.body_textures[int(body)] = tex
         return int(body)
 
     # -- obstacles ------------------------------------------------------------------------
@@ -320,6 +323,7 @@ class SceneBuilder:
             pb.changeVisualShape(
                 body, -1, textureUniqueId=self.texture_id(tex), physicsClientId=cid
             )
+            self.body_textures[body] = tex
         return body
 
     def table(self, spec: TableSpec) -> list[int]:

@@ -22,14 +22,22 @@ pytestmark = pytest.mark.sim
 EYE = np.array([0.0, 0.0, 0.40])
 
 
-def _render(asset_dir, scene: SceneSpec, seed: int = 0, noise: float = 0.007) -> np.ndarray:
+def _render(
+    asset_dir, scene: SceneSpec, seed: int = 0, noise: float = 0.007, renderer: str = "raster"
+) -> np.ndarray:
+    from nrtool.sim.raster import raster_scene
+
     with World() as world:
-        built = SceneBuilder(world.cid, AssetCache(asset_dir)).build(scene)
+        builder = SceneBuilder(world.cid, AssetCache(asset_dir))
+        built = builder.build(scene)
+        raster = raster_scene(world.cid, builder.body_textures) if renderer == "raster" else None
         cam = WristCamera(
             world.cid,
-            CameraConfig(noise_std=noise),
+            CameraConfig(noise_std=noise, renderer=renderer),
             built.lighting,
             np.random.default_rng(seed),
+            renderer,
+            raster,
         )
         return cam.render(EYE, TOOL_ROTATION)
 
@@ -40,13 +48,14 @@ def test_camera_geometry():
     assert cfg.vfov_deg == pytest.approx(54.9, abs=0.05)
 
 
-def test_camera_renders_the_obstacle_deterministically(asset_dir):
+@pytest.mark.parametrize("renderer", ["raster", "tiny"])
+def test_camera_renders_the_obstacle_deterministically(asset_dir, renderer):
     ob = ObstacleSpec(shape="buckyball", color="red", position=(0.38, 0.0, 0.4725))
     with_ob = SceneSpec(background="empty", obstacles=(ob,))
-    a = _render(asset_dir, with_ob, seed=1)
-    b = _render(asset_dir, with_ob, seed=1)
-    c = _render(asset_dir, with_ob, seed=2)
-    empty = _render(asset_dir, SceneSpec(background="empty"), seed=1)
+    a = _render(asset_dir, with_ob, seed=1, renderer=renderer)
+    b = _render(asset_dir, with_ob, seed=1, renderer=renderer)
+    c = _render(asset_dir, with_ob, seed=2, renderer=renderer)
+    empty = _render(asset_dir, SceneSpec(background="empty"), seed=1, renderer=renderer)
     assert a.shape == (120, 160, 3)
     assert a.dtype == np.uint8
     assert hashlib.sha256(a.tobytes()).digest() == hashlib.sha256(b.tobytes()).digest()
