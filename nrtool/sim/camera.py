@@ -31,8 +31,10 @@ Renderers (``CameraConfig.renderer``):
 Pixel noise: ``rint(v + n)`` with ``v`` an integer and ``n ~ N(0, σ)`` equals ``v + rint(n)``, so
 only the distribution of the rounded noise matters; it is drawn from a 2¹⁶-entry inverse-CDF
 table of that discrete distribution (each level's probability exact to 2⁻¹⁶, levels beyond
-±⌈4.3σ⌉ dropped: their total mass is < 2·10⁻⁵), 6× cheaper than drawing and rounding float64
-normals (the table is built once per σ).
+±⌈4.3σ⌉ dropped: their total mass is < 2·10⁻⁵), indexed by uniform uint16 taken four at a time
+from the generator's raw 64-bit output, and added with the RGB → BGR flip and the clip in one
+compiled pass: ≈ 1 ms instead of ≈ 8 ms per 320×240 frame for float64 normals (the table is
+built once per σ).
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ import math
 import warnings
 from typing import Literal
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 from pydantic import Field
@@ -194,12 +197,25 @@ class WristCamera:
         if self._noise is None:
             return np.ascontiguousarray(img[..., 2::-1])
         gen = self.rng if rng is None else rng
-        # int16: v + k stays exact for v in 0..255 and |k| ≤ 127 before the clip
-        bgr = img[..., 2::-1].astype(np.int16)
-        u = np.frombuffer(gen.bytes(2 * bgr.size), dtype=np.uint16).reshape(bgr.shape)
-        bgr += self._noise[u]
-        np.clip(bgr, 0, 255, out=bgr)
-        return bgr.astype(np.uint8)
+        # raw 64-bit draws, four uniform uint16 each (9× cheaper than Generator.bytes)
+        n = c.height * c.width * 3
+        u = gen.bit_generator.random_raw(-(-n // 4)).view(np.uint16)[:n]
+        return _bgr_with_noise(img, u.reshape(c.height, c.width, 3), self._noise)
+
+
+@numba.njit(cache=True, nogil=True)
+def _bgr_with_noise(
+    rgb: NDArray[np.uint8], u: NDArray[np.uint16], table: NDArray[np.int16]
+) -> NDArray[np.uint8]:
+    """BGR of ``rgb`` (uint8 (H, W, ≥3)) plus ``table[u]``, clipped to 0..255 (one pass)."""
+    h, w = u.shape[0], u.shape[1]
+    out = np.empty((h, w, 3), np.uint8)
+    for y in range(h):
+        for x in range(w):
+            for ch in range(3):
+                v = np.int32(rgb[y, x, 2 - ch]) + np.int32(table[u[y, x, ch]])
+                out[y, x, ch] = min(max(v, 0), 255)
+    return out
 
 
 @functools.cache

@@ -376,6 +376,7 @@ def raster_kernel(  # one tight loop nest, kept in one piece for speed
     zbuf[:] = -1e30
     hw, hh = w / 2.0, h / 2.0
     clip = np.empty((4, 4))  # original triangle's clip coordinates (rows 0-2)
+    gain = np.empty(3)  # light gain per channel
     poly = np.empty((6, 4))  # near-plane clipped polygon (up to 6 corners, some repeated)
     for t in range(pos.shape[0]):
         v0, v1, v2 = pos[t, 0], pos[t, 1], pos[t, 2]
@@ -442,7 +443,6 @@ def raster_kernel(  # one tight loop nest, kept in one piece for speed
             for d in range(3):
                 if nrm[t, k, d] != nrm[t, 0, d]:
                     flat = False
-        gain = np.empty(3)
         if flat:
             _light_gain(nrm[t, 0, 0], nrm[t, 0, 1], nrm[t, 0, 2], light, light_color, kd, ks, gain)
         iw0, iw1, iw2 = 1.0 / clip[0, 3], 1.0 / clip[1, 3], 1.0 / clip[2, 3]
@@ -515,14 +515,14 @@ def raster_kernel(  # one tight loop nest, kept in one piece for speed
                     q0 = b0 * pw0
                     q1 = b1 * pw1
                     q2 = b2 * pw2
-                    qs = q0 + q1 + q2
-                    depth = -(pz0 * q0 + pz1 * q1 + pz2 * q2) / qs
+                    inv_qs = 1.0 / (q0 + q1 + q2)
+                    depth = -(pz0 * q0 + pz1 * q1 + pz2 * q2) * inv_qs
                     if zbuf[py, px] > depth:
                         continue
                     if whole:
                         if depth < -far or depth > near:
                             continue
-                        c0, c1, c2 = q0 / qs, q1 / qs, q2 / qs
+                        c0, c1, c2 = q0 * inv_qs, q1 * inv_qs, q2 * inv_qs
                     else:
                         owx = ox0 - px
                         owy = oy0 - py
@@ -533,8 +533,8 @@ def raster_kernel(  # one tight loop nest, kept in one piece for speed
                         r0 = (1.0 - r1 - r2) * iw0
                         r1 *= iw1
                         r2 *= iw2
-                        rs = r0 + r1 + r2
-                        c0, c1, c2 = r0 / rs, r1 / rs, r2 / rs
+                        inv_rs = 1.0 / (r0 + r1 + r2)
+                        c0, c1, c2 = r0 * inv_rs, r1 * inv_rs, r2 * inv_rs
                     if not flat:
                         gx = nrm[t, 0, 0] * c0 + nrm[t, 1, 0] * c1 + nrm[t, 2, 0] * c2
                         gy = nrm[t, 0, 1] * c0 + nrm[t, 1, 1] * c1 + nrm[t, 2, 1] * c2
