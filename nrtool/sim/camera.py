@@ -213,8 +213,8 @@ def _bgr_with_noise(
     for y in range(h):
         for x in range(w):
             for ch in range(3):
-                v = np.int32(rgb[y, x, 2 - ch]) + np.int32(table[u[y, x, ch]])
-                out[y, x, ch] = min(max(v, 0), 255)
+                v = int(rgb[y, x, 2 - ch]) + int(table[u[y, x, ch]])
+                out[y, x, ch] = 0 if v < 0 else (255 if v > 255 else v)
     return out
 
 

@@ -207,3 +207,14 @@ def test_egl_renderer_sees_the_scene(asset_dir):
             images[with_ob] = cam.render(EYE, TOOL_ROTATION).astype(int)
     changed = np.abs(images[True] - images[False]).max(axis=2) > 40
     assert 0.05 < changed.mean() < 0.6
+
+
+def test_noise_pass_equals_the_numpy_reference():
+    from nrtool.sim.camera import _bgr_with_noise, rounded_noise_table
+
+    table = rounded_noise_table(0.007 * 255.0)
+    rng = np.random.default_rng(5)
+    rgba = rng.integers(0, 256, (12, 16, 4), dtype=np.uint8)
+    u = rng.integers(0, 65536, (12, 16, 3), dtype=np.uint16)
+    ref = np.clip(rgba[..., 2::-1].astype(np.int16) + table[u], 0, 255).astype(np.uint8)
+    assert np.array_equal(_bgr_with_noise(rgba, u, table), ref)
