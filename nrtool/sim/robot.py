@@ -647,10 +647,13 @@ class Gen3:
         """Advance the joints by one physics step with the current joint velocities."""
         if self.config.drive == "kinematic":
             self.q = np.clip(self.q + self.qdot * dt_phys, self.lower, self.upper)
-            for i in self.joint_ids:
-                pb.resetJointState(
-                    self.body, i, float(self.q[i]), float(self.qdot[i]), physicsClientId=self.cid
-                )
+            # one call for the seven joints (the same state as seven resetJointState calls)
+            pb.resetJointStatesMultiDof(
+                self.body, self.joint_ids,
+                targetValues=[[float(self.q[i])] for i in self.joint_ids],
+                targetVelocities=[[float(self.qdot[i])] for i in self.joint_ids],
+                physicsClientId=self.cid,
+            )  # fmt: skip
         else:
             pb.setJointMotorControlArray(
                 self.body, self.joint_ids, pb.VELOCITY_CONTROL,
