@@ -125,6 +125,17 @@ def run_cmd(
     engine: Annotated[
         str, typer.Option("--engine", help="local (process pool) or ray (distributed extra).")
     ] = "local",
+    address: Annotated[
+        str | None,
+        typer.Option(
+            "--address",
+            metavar="HOST:PORT",
+            help="Ray cluster to run on (with --engine ray): the head node's HOST:PORT from "
+            "`ray start --head`, ray://HOST:PORT or auto. Default: RAY_ADDRESS, else a local "
+            "cluster for this run. nrtool must be installed on every node.",
+            show_default=False,
+        ),
+    ] = None,
     force: Annotated[bool, typer.Option("--force", help="Rerun finished runs too.")] = False,
     dry_run: Annotated[
         bool, typer.Option("--dry-run", help="List the expanded runs; run nothing.")
@@ -136,7 +147,8 @@ def run_cmd(
 
     Finished runs (with metrics.json) are skipped, so an interrupted sweep resumes where it
     stopped; --force reruns them. Exit code 1 when any run failed. The recipe directory must
-    not hold the recipe file.
+    not hold the recipe file. With --engine ray the runs' files come back to this machine
+    (no shared filesystem needed); input files must exist at the same paths on every node.
     """
     from contextlib import ExitStack
 
@@ -147,7 +159,7 @@ def run_cmd(
     from nrtool.experiments.runner import plan_recipe, run_recipe
 
     check_paths({"RECIPE": recipe}, [Out("-o", output, folder=True)], force=None)
-    check_engine(engine, jobs)
+    check_engine(engine, jobs, address)
     rec = load_recipe(recipe, set_ or [], quick=quick)
     if dry_run:
         _dry_run(plan_recipe(rec, output))
@@ -171,8 +183,8 @@ def run_cmd(
                     )
 
         result = run_recipe(
-            rec, out_dir=output, jobs=jobs, engine=engine, force=force, on_plan=on_plan,
-            on_run=on_run,
+            rec, out_dir=output, jobs=jobs, engine=engine, address=address, force=force,
+            on_plan=on_plan, on_run=on_run,
         )  # fmt: skip
     _summary(result)
     failed = result.counts["failed"]

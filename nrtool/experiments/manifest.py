@@ -28,6 +28,7 @@ import os
 import platform as _platform
 import subprocess
 import sys
+from collections.abc import Sequence
 from datetime import UTC, datetime
 from functools import cache
 from pathlib import Path
@@ -49,6 +50,7 @@ __all__ = [
     "MANIFEST_FORMAT",
     "PACKAGES",
     "RENDERER",
+    "RENDERERS",
     "RunManifest",
     "git_revision",
     "machine_info",
@@ -58,6 +60,7 @@ __all__ = [
     "pid_alive",
     "read_manifest",
     "remove_stale_partials",
+    "renderer_label",
     "write_json_atomic",
     "write_manifest",
 ]
@@ -80,8 +83,32 @@ PACKAGES: tuple[str, ...] = (
     "mcap",
     "ray",
 )
-#: Renderer of closed-loop trials (``simulation.md`` §5: record it with any result).
-RENDERER = "pybullet ER_TINY_RENDERER"
+#: Renderers of closed-loop trials by ``camera.renderer`` (``simulation.md`` §5: record the
+#: renderer with any result; :mod:`nrtool.sim.camera`).
+RENDERERS: dict[str, str] = {
+    "raster": "nrtool raster (TinyRenderer's image model, numba)",
+    "tiny": "pybullet ER_TINY_RENDERER",
+    "egl": "pybullet eglRenderer (ER_BULLET_HARDWARE_OPENGL)",
+}
+#: The renderer of trials that do not choose one (``CameraConfig.renderer``'s default).
+RENDERER = RENDERERS["raster"]
+
+
+def renderer_label(params: str | None, overrides: Sequence[str] = ()) -> str:
+    """The renderer a trial with parameter set ``params`` and ``overrides`` asks for.
+
+    A trial whose EGL plugin fails falls back to TinyRenderer; its ``metrics.json``
+    (``meta.renderer``) records the renderer that actually drew.
+    """
+    from nrtool.errors import ConfigError
+    from nrtool.experiments.params import resolve_params
+
+    try:
+        name = resolve_params(params, overrides).loop.camera.renderer
+    except ConfigError:  # the run itself reports a bad set; the manifest keeps the default
+        return RENDERER
+    return RENDERERS.get(name, name)
+
 
 Status = Literal["running", "finished", "failed"]
 

@@ -29,6 +29,16 @@ Safety (issue 9):
   live processes are kept (:func:`nrtool.experiments.manifest.remove_stale_partials`);
 * pool workers die with the runner (:mod:`nrtool.experiments.parallel`).
 
+Engine ``ray`` (no shared filesystem assumed): the remote task (:func:`execute_run_remote`) runs
+into a private scratch directory of its worker (``$TMPDIR/nrtool-ray/<pid>-…``, removed when the
+task ends; one left by a killed worker is removed by the next task on that node) and returns
+the run's files (relative path → bytes) with its outcome. The driver writes them into the run
+directory (:func:`commit_remote_run`): each file under a temporary name and renamed,
+``metrics.json`` last, so a driver killed half-way leaves an unfinished run that the next
+``nrtool run`` does again. A run that comes back twice (a task that Ray ran again) is written
+once and counted once: the first result stands. Inputs are not shipped: the files a recipe
+reads must exist at the same paths on every node (closed-loop trials read none).
+
 Per kind:
 
 * ``trials`` — :func:`nrtool.experiments.trial.replay_trial` into the run directory (it writes
@@ -58,25 +68,27 @@ from __future__ import annotations
 import json
 import os
 import platform
+import shutil
+import tempfile
 import time
 import traceback
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from contextlib import contextmanager
-from dataclasses import dataclass, field
-from pathlib import Path
+from contextlib import contextmanager, nullcontext
+from dataclasses import dataclass, field, replace
+from pathlib import Path, PurePosixPath
 from typing import Any, Literal
 
 import numpy as np
 
-from nrtool.core.atomic import write_atomic
+from nrtool.core.atomic import partial_owner, pid_alive, write_atomic
 from nrtool.errors import NrtoolError, ReaderError, RecipeError, WriterError
 from nrtool.experiments.manifest import (
     MANIFEST,
-    RENDERER,
     RunManifest,
     now_utc,
     read_manifest,
     remove_stale_partials,
+    renderer_label,
     write_json_atomic,
     write_manifest,
 )
@@ -96,10 +108,13 @@ __all__ = [
     "METRICS",
     "RecipePlan",
     "RecipeResult",
+    "RemoteRun",
     "RunOutcome",
     "RunTask",
+    "commit_remote_run",
     "default_out_dir",
     "execute_run",
+    "execute_run_remote",
     "is_finished",
     "lock_run_dir",
     "plan_recipe",
@@ -110,6 +125,8 @@ METRICS = "metrics.json"
 LOG = "log.txt"
 #: lock file of a recipe directory (hidden: reports and the layout ignore it)
 LOCK = ".nrtool-run.lock"
+#: folder under the worker's temporary directory that holds the scratch run directories
+SCRATCH = "nrtool-ray"
 #: metrics shown in the closing summary, per kind
 SUMMARY_KEYS: dict[str, tuple[str, ...]] = {
     "trials": ("S", "N_collisions", "T", "l_Y", "d_G"),
@@ -157,6 +174,23 @@ class RunOutcome:
     summary: dict[str, Any] = field(default_factory=dict)
     error: str | None = None
     run_dir: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class RemoteRun:
+    """One run done on a worker that need not share a filesystem with the driver.
+
+    Attributes:
+        outcome: the run's outcome; its ``run_dir`` is the worker's (removed) scratch directory.
+        files: every file the run wrote: POSIX path relative to the run directory → content.
+        host: the worker's host name.
+        pid: the worker's process id.
+    """
+
+    outcome: RunOutcome
+    files: dict[str, bytes]
+    host: str
+    pid: int
 
 
 @dataclass(frozen=True, slots=True)
@@ -304,6 +338,7 @@ def run_recipe(
     root: Path | None = None,
     jobs: int = 1,
     engine: str = "local",
+    address: str | None = None,
     force: bool = False,
     on_plan: Callable[[RecipePlan, int], None] | None = None,
     on_run: Callable[[RunOutcome], None] | None = None,
@@ -316,6 +351,8 @@ def run_recipe(
         root: parent of the default directory (default ``reports/runs``).
         jobs: parallel workers.
         engine: ``local`` or ``ray``.
+        address: the Ray cluster (``ray`` only; default ``RAY_ADDRESS``, else a local
+            cluster), see :func:`nrtool.experiments.parallel.ray_session`.
         force: rerun finished runs too.
         on_plan: called with the plan and the number of runs to do, before any runs.
         on_run: called after every run (skipped runs included).
@@ -325,28 +362,31 @@ def run_recipe(
 
     Raises:
         RecipeError: a bad recipe or an output directory of another recipe.
+        ConfigError: no Ray cluster at ``address`` (nothing is written then).
         WriterError: another process runs in the directory, or an output cannot be written.
         MissingDependencyError: ``engine="ray"`` without the ``distributed`` extra.
     """
-    from nrtool.experiments.parallel import check_engine
+    from nrtool.experiments.parallel import check_engine, ray_session
 
     t0 = time.perf_counter()
-    check_engine(engine, jobs)
+    check_engine(engine, jobs, address)
     plan = plan_recipe(recipe, out_dir, root=root)
     _check_out_dir(plan)
     out = plan.out_dir
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        msg = f"{out}: cannot create the recipe directory: {err.strerror or err}"
-        raise WriterError(msg) from err
-    with lock_run_dir(out):
-        _check_out_dir(plan)  # again under the lock: a run that finished meanwhile
-        remove_stale_partials(out)
-        for spec in plan.runs:
-            remove_stale_partials(plan.run_dir(spec))
-        return _run_locked(plan, t0, jobs=jobs, engine=engine, force=force, on_plan=on_plan,
-                           on_run=on_run)  # fmt: skip
+    # connected before anything is written: a wrong address leaves no empty recipe directory
+    with ray_session(address) if engine == "ray" else nullcontext():
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            msg = f"{out}: cannot create the recipe directory: {err.strerror or err}"
+            raise WriterError(msg) from err
+        with lock_run_dir(out):
+            _check_out_dir(plan)  # again under the lock: a run that finished meanwhile
+            remove_stale_partials(out)
+            for spec in plan.runs:
+                remove_stale_partials(plan.run_dir(spec))
+            return _run_locked(plan, t0, jobs=jobs, engine=engine, address=address, force=force,
+                               on_plan=on_plan, on_run=on_run)  # fmt: skip
 
 
 def _run_locked(
@@ -355,6 +395,7 @@ def _run_locked(
     *,
     jobs: int,
     engine: str,
+    address: str | None,
     force: bool,
     on_plan: Callable[[RecipePlan, int], None] | None,
     on_run: Callable[[RunOutcome], None] | None,
@@ -374,7 +415,11 @@ def _run_locked(
         kind=recipe.kind,
         seeds={"seed": recipe.seed},
         runs=[s.dirname for s in plan.runs],
-        renderer=RENDERER if recipe.kind == "trials" else None,
+        renderer=(
+            ", ".join(sorted({renderer_label(r.params, r.overrides) for r in plan.runs}))
+            if recipe.kind == "trials"
+            else None
+        ),
         engine=engine,
         jobs=jobs,
         description=recipe.description,
@@ -394,10 +439,21 @@ def _run_locked(
     for spec in plan.runs:
         if spec.run_id in outcomes and on_run is not None:
             on_run(outcomes[spec.run_id])
+    # ray: the worker shares no filesystem with us; its files come back and are written here
+    fn: Callable[[RunTask], RunOutcome | RemoteRun] = (
+        execute_run_remote if engine == "ray" else execute_run
+    )
+    dirs = {t.spec.run_id: Path(t.run_dir) for t in tasks}
+    written: set[str] = set()
     status: Literal["finished", "failed"] = "failed"
     try:
-        for res in execute(execute_run, tasks, jobs=jobs, engine=engine):
-            outcomes[res.run_id] = res
+        for item in execute(fn, tasks, jobs=jobs, engine=engine, address=address):
+            run_id = item.outcome.run_id if isinstance(item, RemoteRun) else item.run_id
+            if run_id in written or run_id not in dirs:
+                continue  # a task that finished twice (a retry): the first result stands
+            res = commit_remote_run(item, dirs[run_id]) if isinstance(item, RemoteRun) else item
+            written.add(run_id)
+            outcomes[run_id] = res
             if on_run is not None:
                 on_run(res)
         status = "finished"
@@ -495,7 +551,7 @@ def execute_run(task: RunTask) -> RunOutcome:
         },
         seeds=_seeds(spec),
         inputs=spec.inputs,
-        renderer=RENDERER if spec.kind == "trials" else None,
+        renderer=renderer_label(spec.params, spec.overrides) if spec.kind == "trials" else None,
         engine=task.engine,
         jobs=task.jobs,
         index=spec.index,
@@ -526,6 +582,96 @@ def execute_run(task: RunTask) -> RunOutcome:
         spec.run_id, spec.label, spec.index, "done", wall, _summary(spec.kind, doc), None,
         str(run_dir),
     )  # fmt: skip
+
+
+def _remove_dead_scratch(root: Path) -> None:
+    """Remove the scratch directories (``<pid>-…``) of worker processes that are gone.
+
+    A task that runs now is never in one of those: its process is alive. This process's own
+    pid counts as gone: a worker runs one task at a time, so a directory with its pid was left
+    by an earlier process that had the same pid.
+    """
+    try:
+        entries = list(root.iterdir())
+    except OSError:
+        return
+    for p in entries:
+        pid = p.name.split("-", 1)[0]
+        if pid.isdigit() and not pid_alive(int(pid), this_process=False):
+            shutil.rmtree(p, ignore_errors=True)  # another user's: not ours to remove
+
+
+def execute_run_remote(task: RunTask) -> RemoteRun:
+    """Run one task in a private scratch directory and return its files (the Ray worker function).
+
+    The run is :func:`execute_run` itself, so its files are those of the local engine; the
+    scratch directory is removed before returning. The files are held in memory: a run's
+    outputs (``trajectory.h5``, ``events.h5`` …) must fit in the worker's memory and Ray's
+    object store.
+
+    Raises:
+        WriterError: the scratch directory cannot be created.
+    """
+    root = Path(tempfile.gettempdir()) / SCRATCH
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        _remove_dead_scratch(root)
+        scratch = Path(tempfile.mkdtemp(prefix=f"{os.getpid()}-", dir=root))
+    except OSError as err:
+        msg = (
+            f"{root}: cannot create a scratch directory on {platform.node()}: {err.strerror or err}"
+        )
+        raise WriterError(msg) from err
+    try:
+        run_dir = scratch / Path(task.run_dir).name  # the same name: outputs may show it
+        outcome = execute_run(replace(task, run_dir=str(run_dir)))
+        files = {
+            p.relative_to(run_dir).as_posix(): p.read_bytes()
+            for p in sorted(run_dir.rglob("*"))
+            if p.is_file() and not p.is_symlink() and partial_owner(p.name) is None
+        }
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+    return RemoteRun(outcome, files, platform.node(), os.getpid())
+
+
+def commit_remote_run(result: RemoteRun, run_dir: Path) -> RunOutcome:
+    """Write a remote run's files into its run directory; ``metrics.json`` last.
+
+    Each file goes to a temporary name and is renamed (:func:`nrtool.core.atomic.write_atomic`);
+    an earlier ``metrics.json`` (a forced rerun) is removed first, so the run counts as finished
+    only once all its new files are in place.
+
+    Args:
+        result: what :func:`execute_run_remote` returned.
+        run_dir: the run's directory on this machine.
+
+    Returns:
+        The outcome, with ``run_dir`` set to ``run_dir``.
+
+    Raises:
+        WriterError: a file cannot be written, or a path leaves the run directory.
+    """
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        msg = f"{run_dir}: cannot create the run directory: {err.strerror or err}"
+        raise WriterError(msg) from err
+    (run_dir / METRICS).unlink(missing_ok=True)  # the marker goes first
+    remove_stale_partials(run_dir)
+    names = sorted(result.files, key=lambda k: (k == METRICS, k))  # metrics.json last
+    for rel in names:
+        parts = PurePosixPath(rel).parts
+        if not parts or PurePosixPath(rel).is_absolute() or ".." in parts:
+            msg = f"{run_dir}: a worker sent a file outside the run directory: {rel!r}"
+            raise WriterError(msg)
+        write_atomic(run_dir.joinpath(*parts), _bytes_writer(result.files[rel]))
+    return replace(result.outcome, run_dir=str(run_dir))
+
+
+def _bytes_writer(data: bytes) -> Callable[[Any], object]:
+    """A ``write(binary file)`` callback that writes ``data`` (for :func:`write_atomic`)."""
+    return lambda fh: fh.write(data)
 
 
 def _write_log(run_dir: Path, lines: Sequence[str]) -> None:

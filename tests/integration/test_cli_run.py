@@ -114,7 +114,7 @@ def test_quickstart_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str
     first = {p.parent.name: json.loads(p.read_text())["metrics"] for p in docs}
     for p in docs:
         man = json.loads((p.parent / "manifest.json").read_text())
-        assert man["renderer"].startswith("pybullet")
+        assert man["renderer"].startswith("nrtool raster")  # the default camera.renderer
         assert (p.parent / "trajectory.h5").exists()
     # determinism: the same recipe gives identical metrics
     out2 = tmp_path / "q2"

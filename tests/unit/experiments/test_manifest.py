@@ -51,3 +51,11 @@ def test_read_errors(tmp_path: Path) -> None:
     (tmp_path / MANIFEST).write_text(json.dumps({"format": "other"}))
     with pytest.raises(ReaderError, match="not an nrtool run manifest"):
         read_manifest(tmp_path)
+
+
+def test_renderer_label_follows_the_camera_setting():
+    from nrtool.experiments.manifest import RENDERER, RENDERERS, renderer_label
+
+    assert renderer_label(None) == RENDERER == RENDERERS["raster"]
+    assert renderer_label("paper-sim", ["camera.renderer=tiny"]) == "pybullet ER_TINY_RENDERER"
+    assert renderer_label("no-such-set") == RENDERER  # the run itself reports the bad set

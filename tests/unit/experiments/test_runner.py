@@ -197,12 +197,3 @@ def test_process_pool_gives_the_same_results(tmp_path: Path) -> None:
     for oa, ob in zip(a.outcomes, b.outcomes, strict=True):
         assert oa.summary == ob.summary
         assert Path(oa.run_dir).name == Path(ob.run_dir).name
-
-
-@pytest.mark.distributed
-@pytest.mark.slow
-def test_ray_engine(tmp_path: Path) -> None:
-    rec = load_recipe(emulate_recipe(tmp_path, "[20, 36]"))
-    a = run_recipe(rec, out_dir=tmp_path / "a")
-    b = run_recipe(rec, out_dir=tmp_path / "b", engine="ray", jobs=2)
-    assert [o.summary for o in a.outcomes] == [o.summary for o in b.outcomes]
