@@ -11,14 +11,14 @@ STAMP  := $(VENV)/.installed-dev
 DEMO   := reports/runs/demo
 export MPLBACKEND := Agg
 
-.PHONY: setup test test-slow test-all demo lint bench hostile reproduce reproduce-quick browser clean
+.PHONY: setup test test-slow test-all demo lint bench peers hostile reproduce reproduce-quick browser clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
 
 $(STAMP): pyproject.toml constraints.txt | $(PY)
-	$(PIP) install -q -c constraints.txt -e ".[dev]"
+	$(PIP) install -q -c constraints.txt -e ".[dev,distributed]"
 	@touch $(STAMP)
 
 setup: $(STAMP)  ## create .venv and install nrtool with its dev tools (idempotent)
@@ -53,9 +53,16 @@ bench: $(STAMP)  ## benchmarks (not timed tests): each against a same-run baseli
 	$(NRTOOL) bench snn
 	$(NRTOOL) bench trial
 
+# Peer simulators for `nrtool bench snn --peer` (issue 11): BindsNET's metadata asks for a newer
+# torch and torchvision, gymnasium, …; its network and encoding modules need only torch and numpy,
+# so it goes in with --no-deps next to the pinned torch (requirements-peers.txt). Idempotent.
+peers: $(STAMP)  ## BindsNET for `nrtool bench snn --peer bindsnet` (pip --no-deps, torch stays pinned)
+	$(PIP) install -q --no-deps -c constraints.txt -r requirements-peers.txt
+
 # The paper, regenerated (issue 10): every recipe of recipes/paper/ through nrtool run, then
 # nrtool report paper. Closed-loop recipes use all cores (JOBS) and ENGINE (local or ray);
 # compute_times runs alone (--jobs 1) so that its stage times are not shared with other trials.
+# ENGINE=ray ADDRESS=HOST:PORT runs the closed-loop recipes on an existing Ray cluster.
 # Recipes whose inputs are real recordings need ../shared/realdata and are skipped without it.
 PAPER_TRIALS := testing seeds_s31 methods_s30 decoding_s25 unseen_grid
 PAPER_REAL   := real_vs_emulated
@@ -67,7 +74,7 @@ REALDATA := ../shared/realdata
 define paper_runs
 	@set -e; for r in $(PAPER_TRIALS); do \
 	  echo "== nrtool run recipes/paper/$$r.toml $(1)"; \
-	  $(NRTOOL) run recipes/paper/$$r.toml $(1) --jobs $(JOBS) --engine $(ENGINE) --quiet; done
+	  $(NRTOOL) run recipes/paper/$$r.toml $(1) --jobs $(JOBS) --engine $(ENGINE) $(if $(ADDRESS),--address $(ADDRESS)) --quiet; done
 	$(NRTOOL) run recipes/paper/compute_times.toml $(1) --jobs 1 --quiet
 	$(NRTOOL) run recipes/paper/$(PAPER_OFFLINE).toml $(1) --quiet
 	@if [ -d $(REALDATA) ]; then $(NRTOOL) run recipes/paper/$(PAPER_REAL).toml $(1) --quiet; \

@@ -1,10 +1,15 @@
 """nrtool: offline replay and analysis toolkit for neuromorphic obstacle avoidance on robot arms.
 
-The root package imports numpy (and pydantic, through the config base) only; every stage with a
-heavy dependency is imported on demand.
+``import nrtool`` loads nothing beyond the standard library: the core names below
+(:class:`EventArray`, :class:`FrameStream`…) are resolved on first access (PEP 562), so the CLI's
+``nrtool --help`` does not pay for numpy and pydantic. Every stage with a heavy dependency is
+imported on demand as well.
 """
 
+from __future__ import annotations
+
 import os
+from typing import TYPE_CHECKING
 
 # OpenCV and its FFmpeg back end print their own diagnostics to stderr ("moov atom not found",
 # "[ WARN:0@0.018] global cap.cpp …", "ac-tex damaged at 9 6") while nrtool already reports a
@@ -13,8 +18,12 @@ import os
 os.environ.setdefault("OPENCV_LOG_LEVEL", "OFF")
 os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 
-from nrtool.core import EventArray, EventImageStack, FrameStream, SensorGeometry
 from nrtool.errors import NrtoolError
+
+if TYPE_CHECKING:
+    from nrtool.core.events import EventArray
+    from nrtool.core.frames import EventImageStack, FrameStream
+    from nrtool.core.geometry import SensorGeometry
 
 __version__ = "0.1.0"
 
@@ -26,3 +35,17 @@ __all__ = [
     "SensorGeometry",
     "__version__",
 ]
+
+if not TYPE_CHECKING:  # mypy sees the imports above, not a catch-all __getattr__
+    from nrtool.core._lazy import lazy_exports
+
+    __getattr__, __dir__ = lazy_exports(
+        __name__,
+        {
+            "EventArray": "nrtool.core.events",
+            "EventImageStack": "nrtool.core.frames",
+            "FrameStream": "nrtool.core.frames",
+            "SensorGeometry": "nrtool.core.geometry",
+        },
+    )
+    del lazy_exports

@@ -1,7 +1,10 @@
 """The ``nrtool`` command line (typer).
 
 Every command parses its options, calls one importable library function and renders the result.
-Heavy dependencies are imported inside command bodies, so ``nrtool --help`` stays fast. The error
+Heavy dependencies are imported inside command bodies, so ``nrtool --help`` stays fast: building
+the app imports typer and nrtool's option modules only (no numpy, pydantic, numba, torch…;
+``tests/unit/cli/test_startup_imports.py`` checks it). :func:`main` builds the click command of
+the one command named on the command line (:func:`app_for`), not of all of them. The error
 boundary in :func:`main` turns :class:`~nrtool.errors.NrtoolError` into one red line on stderr and
 exit code 1 (``--debug`` shows the traceback); usage errors keep typer's exit code 2. Warnings
 (reader repairs and the like) are shown as one line ``warning: FILE: what happened`` instead of
@@ -11,6 +14,7 @@ Python's ``path.py:LINE: Category: …`` and the source line (``--debug`` keeps 
 from __future__ import annotations
 
 import contextlib
+import copy
 import sys
 import warnings
 from dataclasses import dataclass
@@ -21,7 +25,7 @@ import typer
 from nrtool import __version__
 from nrtool.errors import NrtoolError
 
-__all__ = ["app", "main"]
+__all__ = ["app", "app_for", "main"]
 
 app = typer.Typer(
     name="nrtool",
@@ -71,6 +75,36 @@ def _register() -> None:
 
 
 _register()
+
+
+def _command_name(info: typer.models.CommandInfo) -> str | None:
+    if info.name is not None:
+        return info.name
+    callback = info.callback
+    return None if callback is None else typer.main.get_command_name(callback.__name__)
+
+
+def app_for(args: list[str]) -> typer.Typer:
+    """The app that runs ``args``: nrtool's, holding only the command ``args`` start with.
+
+    Typer turns every registered command into a click command (and builds its parameters) each
+    time the app runs: ~30 ms for nrtool's commands, of which the one invoked needs one. The
+    returned copy keeps the root callback (``--debug``, ``--version``) and the settings, so
+    usage lines, help texts and errors are those of the full app. Arguments that do not start
+    with a command name (``--help``, a root option, a typo that needs suggestions, none) get
+    the full app.
+    """
+    if not args or args[0].startswith("-"):
+        return app
+    name = args[0]
+    commands = [c for c in app.registered_commands if _command_name(c) == name]
+    groups = [g for g in app.registered_groups if g.name == name]
+    if not commands and not groups:
+        return app
+    sub = copy.copy(app)  # shares the settings and the callback; only the lists are replaced
+    sub.registered_commands = commands
+    sub.registered_groups = groups
+    return sub
 
 
 def _fail(message: str) -> None:
@@ -126,7 +160,7 @@ def main(argv: list[str] | None = None, *, root: typer.Typer | None = None) -> N
         with warnings.catch_warnings():
             if not debug:
                 warnings.showwarning = _show_warning
-            (root or app)(args=args, prog_name="nrtool")
+            (root or app_for(args))(args=args, prog_name="nrtool")
     except NrtoolError as err:
         if debug:
             raise

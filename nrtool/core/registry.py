@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Callable
-from importlib.metadata import entry_points
 from typing import Generic, TypeVar
 
 from nrtool.errors import UnknownPluginError
@@ -72,6 +71,9 @@ class Registry(Generic[T]):
         if self._eps_loaded or self.group is None:
             return
         self._eps_loaded = True
+        # importlib.metadata costs ~30 ms to import: only registries that are queried pay it.
+        from importlib.metadata import entry_points
+
         for ep in entry_points(group=self.group):
             key = self._key(ep.name)
             if key not in self._items and key not in self._lazy:
@@ -100,7 +102,11 @@ class Registry(Generic[T]):
         key = self._key(name)
         if key in self._items:
             return self._items[key]
-        self._load_entry_points()
+        # A built-in wins over an entry point of the same name (_load_entry_points skips those),
+        # so the entry points (~60 ms to scan every installed distribution) are read only for a
+        # name nrtool does not know itself.
+        if key not in self._lazy:
+            self._load_entry_points()
         target = self._lazy.get(key)
         if target is None:
             raise UnknownPluginError(self.kind, name, self.names())

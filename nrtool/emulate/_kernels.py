@@ -5,8 +5,30 @@ Every kernel writes the canonical int8 labels directly (``on_val``/``off_val`` a
 scales with the history. Plain numpy equivalents live in :mod:`nrtool.emulate.reference`; tests
 and ``nrtool bench emulate`` check that both agree bit for bit.
 
-``cache=True`` stores compiled code next to this file, or in numba's user-wide cache directory
-when the package directory is read-only (numba falls back by itself).
+**Numba's on-disk cache** (the one description for every kernel of nrtool outside ``snn``: these,
+the AEDAT 4 / EVT decoders of :mod:`nrtool.io.messages` and the Prophesee decoders of
+:mod:`nrtool.io.prophesee`). Every kernel is ``njit(cache=True)`` without a signature: nothing is
+compiled when a module is imported; the first call with a new argument type compiles that
+specialisation (~0.5-5 s) and writes it to disk, and every later process loads it instead. So
+kernels are compiled once per machine, on first use; ``make setup`` needs no compile step.
+Checked against numba 0.68 (``numba/core/caching.py``):
+
+- **Where.** The first of: ``$NUMBA_CACHE_DIR/<folder>_<sha1 of the source folder>/`` when that
+  variable is set; ``__pycache__/`` next to the source file when it is writable (an editable
+  install, a checkout); else the user-wide ``~/.cache/numba/<folder>_<sha1>/``
+  (``$XDG_CACHE_HOME/numba`` where that is set), e.g. for a read-only site-packages. Each
+  function has an index ``<module>.<function>-<line>.py311.nbi`` and one ``….<k>.nbc`` per
+  compiled signature. ``PYTHONDONTWRITEBYTECODE`` does not affect it.
+- **When it is stale.** The index records a sha256 of the whole source file: editing the file
+  recompiles its kernels on their next call (a reinstall of identical sources does not). Entries
+  are keyed by signature, the function's bytecode and the CPU (target triple, CPU name and
+  features), and the index by numba's version: a cache copied to another kind of machine, or
+  left by another numba, is ignored (and rewritten), not misused.
+- **What a cached start still costs.** Importing numba (~0.2 s) and, at the first kernel call of
+  the process, numba's target initialisation and the cache load (~0.25 s on the 2-core
+  development machine); ``nrtool bench startup`` measures the whole command. Modules that only
+  sometimes need a kernel import numba inside the function that compiles it (``io``), so
+  commands that never call one do not pay for it.
 
 Per-channel codes: for channel value ``x`` (current) and ``y`` (previous), code bit 0 means
 "this channel says ON" and bit 1 "this channel says OFF". A pixel's label is the AND of the codes

@@ -1,5 +1,9 @@
 """Recordings in, nrtool's HDF5 out: :func:`open_recording` detects the format and opens it.
 
+Importing this package loads the registry and format detection only (no numpy, no reader
+dependency); :class:`Recording`, :class:`StreamInfo`, :class:`ReaderWarning` … are resolved on
+first access.
+
 Readers are registered lazily by name in :data:`READERS`; third-party readers join through the
 ``nrtool.readers`` entry-point group. Each reader is a callable ``path -> Recording``. Format
 names are those returned by :func:`detect_format` (see :mod:`nrtool.io.detect`).
@@ -9,11 +13,14 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from nrtool.core.registry import Registry
-from nrtool.io._chunks import ReaderWarning
-from nrtool.io.base import Recording, StreamInfo, StreamKind
 from nrtool.io.detect import detect_format
+
+if TYPE_CHECKING:
+    from nrtool.io._chunks import ReaderWarning
+    from nrtool.io.base import Recording, StreamInfo, StreamKind
 
 __all__ = [
     "READERS",
@@ -40,6 +47,22 @@ READERS.register_lazy("rosbag2", "nrtool.io.rosbag:open_rosbag")
 READERS.register_lazy("mcap", "nrtool.io.mcap:McapRecording")
 READERS.register_lazy("prophesee-raw", "nrtool.io.prophesee:PropheseeRawRecording")
 READERS.register_lazy("prophesee-dat", "nrtool.io.prophesee:PropheseeDatRecording")
+
+
+if not TYPE_CHECKING:  # mypy sees the imports above, not a catch-all __getattr__
+    from nrtool.core._lazy import lazy_exports
+
+    # names re-exported lazily: nrtool.io.detect and the registry load without numpy
+    __getattr__, __dir__ = lazy_exports(
+        __name__,
+        {
+            "ReaderWarning": "nrtool.io._chunks",
+            "Recording": "nrtool.io.base",
+            "StreamInfo": "nrtool.io.base",
+            "StreamKind": "nrtool.io.base",
+        },
+    )
+    del lazy_exports
 
 
 def open_recording(path: str | Path, format: str | None = None) -> Recording:

@@ -10,8 +10,9 @@ bytes; no per-event Python loop runs on the fast paths:
   is 2 mod 4), so element 0 is read apart and the rest with one 16-byte dtype.
 - ``event_camera_msgs/EventPacket`` (and the legacy ``event_array_msgs/EventArray``): the
   ``events`` byte array is a view; encodings ``evt3`` and ``libcaer_cmp`` are decoded by
-  compiled (numba) state machines, ``libcaer`` and ``mono`` by numpy. EVT 3.0 is stateful across
-  messages (24-bit time, unwrapped) and carries external triggers, counted separately.
+  compiled numba state machines (compiled on first use, cached on disk as described in
+  :mod:`nrtool.emulate._kernels`), ``libcaer`` and ``mono`` by numpy. EVT 3.0 is stateful
+  across messages (24-bit time, unwrapped) and carries external triggers, counted separately.
 - ``sensor_msgs/Image`` (rgb8, bgr8, rgba8, bgra8, mono8, mono16, 8UC1/3/4, 16UC1, bayer_*8/16,
   yuv422) with ``step`` padding; ``sensor_msgs/CompressedImage`` via ``cv2.imdecode`` (the
   ``format`` string is not trusted).

@@ -16,8 +16,9 @@ little-endian:
   more than half its range below the previous one adds 2²⁴ µs (the rule of
   :func:`nrtool.io.messages.decode_evt3`).
 
-Both are decoded by compiled (numba, cached) state machines that resume at any word, so the
-file is read in blocks of ``_BLOCK_BYTES``: memory is bounded by the block and the chunk size,
+Both are decoded by compiled numba state machines (compiled on first use, cached on disk as
+described in :mod:`nrtool.emulate._kernels`) that resume at any word, so the file is read in
+blocks of ``_BLOCK_BYTES``: memory is bounded by the block and the chunk size,
 never by the file. A whole-stream read decodes each block in one pass straight into the chunk
 buffer, and the same pass proves the chunk time-ordered and inside the sensor, so it is built
 without re-validation; a chunk it cannot prove is dropped-outside / re-sorted / clamped exactly

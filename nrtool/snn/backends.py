@@ -6,6 +6,8 @@ interface: ``init_state(batch)``, ``reset_state(state)``, ``run(trains, state, c
 hidden in the backend object.
 
 * ``numba`` (:class:`NumbaBackend`): event-driven CPU kernel; cost falls with the input events.
+  It also has :meth:`NumbaBackend.present_images` (event images in, encoding and network in
+  one compiled call), which :func:`nrtool.snn.runner.present` uses when a backend offers it.
 * ``torch`` (:class:`~nrtool.snn.torch_backend.TorchBackend`): batched ``conv2d`` on CPU or CUDA,
   differentiable with a surrogate gradient.
 * ``numpy`` (:class:`NumpyBackend`): the dense reference (sliding windows + einsum per step).
@@ -47,7 +49,7 @@ __all__ = [
 
 @dataclass(frozen=True, slots=True)
 class RunResult:
-    """Monitors of one presentation of B streams (numpy).
+    """Monitors of one presentation of B streams (numpy; the numba backend's are read-only).
 
     Attributes:
         rasters: bool (T, B, C, H, W) per non-input layer (the last is the output layer).
@@ -223,18 +225,19 @@ class NumbaBackend:
         self.spec = spec
         self.params = params
         ls = spec.layers
-        tabs = [kernels.fanout_tables(ly.in_shape, ly.out_shape, ly.weight, ly.stride) for ly in ls]
-        self._fan_ptr = np.concatenate([t[0] for t in tabs])
-        self._fan_tgt = np.concatenate([t[1] for t in tabs])
-        self._fan_w = np.concatenate([t[2] for t in tabs])
-        self._fan_off = np.cumsum([0, *(len(t[0]) for t in tabs)]).astype(np.int64)
-        self._syn_off = np.cumsum([0, *(len(t[1]) for t in tabs)]).astype(np.int64)
+        self._geo, self._ranges = kernels.connection_geometry(
+            [(ly.in_shape, ly.out_shape, ly.kernel, ly.stride) for ly in ls]
+        )
         self._w_flat = np.concatenate([ly.weight.ravel() for ly in ls]).astype(np.float32)
         self._n_off = np.cumsum([0, *(ly.n_neurons for ly in ls)]).astype(np.int64)
         self._s_off = np.cumsum([0, spec.n_input, *(ly.n_neurons for ly in ls)]).astype(np.int64)
         self._prm = np.stack([params.as_array() for _ in ls]).astype(np.float32)
         self._dummy_u = np.zeros((1, 1, 1), np.float64)
-        self._dummy_v = np.zeros((1, 1, 1), np.float32)
+        # Per layer: (first, last) element of its block in the kernel's flat rasters per unit
+        # of T·B, and its (C, H, W), so that run() only slices and reshapes.
+        self._blocks = [
+            (int(self._n_off[i]), int(self._n_off[i + 1]), ly.out_shape) for i, ly in enumerate(ls)
+        ]
 
     @property
     def n_neurons(self) -> int:
@@ -296,34 +299,118 @@ class NumbaBackend:
         if p.one_spike and choice_u is None:
             msg = "one_spike needs choice_u"
             raise ValueError(msg)
-        new = NumbaState(
-            state.v.copy(),
-            state.refrac.copy(),
-            state.theta.copy(),
-            state.spk.copy(),
-            state.spk_n.copy(),
-        )
-        t_ = trains.n_steps
-        n = self.n_neurons
-        raster = np.zeros((t_, batch, n), np.bool_)
-        v_out = np.zeros((t_, batch, n), np.float32) if record_v else self._dummy_v
-        counts = np.zeros((batch, len(self.spec.layers) + 1), np.int64)
-        synops = np.zeros(batch, np.int64)
         u = self._dummy_u if choice_u is None else np.ascontiguousarray(choice_u, np.float64)
-        self._kernels.run_event_driven(
-            trains.ptr, trains.idx, t_, self._fan_ptr, self._fan_tgt, self._fan_w,
-            self._fan_off, self._syn_off, self._prm,
-            p.adaptive, p.one_spike, self._n_off, self._s_off, new.v, new.refrac, new.theta,
-            new.spk, new.spk_n, u, record_v, raster, v_out, counts, synops,
+        t_ = trains.n_steps
+        v, rf, th, spk, spk_n, raster, v_out, counts, synops = (
+            self._kernels.present_event_driven(
+                trains.ptr, trains.idx, t_, self._geo, self._ranges, self._w_flat, self._prm,
+                p.adaptive, p.one_spike, self._n_off, self._s_off,
+                state.v, state.refrac, state.theta, state.spk, state.spk_n, u, record_v,
+            )
         )  # fmt: skip
-        rasters = []
-        vs = []
-        for i, ly in enumerate(self.spec.layers):
-            sl = slice(int(self._n_off[i]), int(self._n_off[i + 1]))
-            rasters.append(raster[:, :, sl].reshape(t_, batch, *ly.out_shape))
-            if record_v:
-                vs.append(v_out[:, :, sl].reshape(t_, batch, *ly.out_shape))
-        return RunResult(tuple(rasters), tuple(vs) if record_v else None, counts, synops), new
+        res = self._result(raster, v_out, counts, synops, t_, batch, record_v)
+        return res, NumbaState(v, rf, th, spk, spk_n)
+
+    def _result(
+        self,
+        raster: NDArray[np.bool_],
+        v_out: NDArray[np.float32],
+        counts: NDArray[np.int64],
+        synops: NDArray[np.int64],
+        t_: int,
+        batch: int,
+        record_v: bool,
+    ) -> RunResult:
+        # Read-only monitors: the records built from them (SpikeRecord) then need no
+        # read-only views of their own.
+        for arr in (raster, v_out, counts, synops):
+            arr.flags.writeable = False
+        tb = t_ * batch
+        rasters = tuple(
+            [raster[tb * lo : tb * hi].reshape(t_, batch, *shape) for lo, hi, shape in self._blocks]
+        )
+        vs = (
+            tuple(
+                [
+                    v_out[tb * lo : tb * hi].reshape(t_, batch, *shape)
+                    for lo, hi, shape in self._blocks
+                ]
+            )
+            if record_v
+            else None
+        )
+        return RunResult(rasters, vs, counts, synops)
+
+    def present_images(
+        self,
+        images: NDArray[np.int8],
+        r_on_hz: float,
+        r_off_hz: float,
+        n_steps: int,
+        dt_ms: float,
+        mode: str,
+        seed: int,
+        state: NumbaState,
+        choice_u: NDArray[np.float64] | None = None,
+        *,
+        record_v: bool = False,
+    ) -> tuple[RunResult, NumbaState, NDArray[np.int64]]:
+        """Encode event images and present them in one compiled call (the runner's path).
+
+        Equal to ``run(encode_images(images, r_on_hz, r_off_hz, T, dt, rng, mode)[0], state,
+        choice_u)`` when ``seed`` is the draw ``encode_images`` would take from ``rng``
+        (:func:`~nrtool.snn.encode.draw_seed`); the input state is not modified.
+
+        Args:
+            images: int8 (B, H, W) event images at the network's input size.
+            r_on_hz: rate of ON pixels in Hz.
+            r_off_hz: rate of OFF pixels in Hz.
+            n_steps: T.
+            dt_ms: step in ms.
+            mode: ``bindsnet`` or ``bernoulli``.
+            seed: the encoder's seed.
+            state: the state of B streams.
+            choice_u: float64 (B, T, L) uniforms, required with ``one_spike``.
+            record_v: monitor membrane potentials.
+
+        Returns:
+            The monitors, the new state and int64 (B,) the nonzero pixels of each image.
+
+        Raises:
+            SnnError: the images do not fit the network or the state.
+            ValueError: a bad mode, a missing ``choice_u`` or a rate that is not finite and
+                non-negative.
+        """
+        from nrtool.snn.encode import _check_draw
+
+        batch = state.v.shape[0]
+        c, h, w = self.spec.input_shape
+        if images.ndim != 3 or c != 1 or images.shape[1:] != (h, w):
+            shape = (1, *images.shape[1:]) if images.ndim == 3 else images.shape
+            msg = f"input spikes have shape {shape}, the network expects {self.spec.input_shape}"
+            raise SnnError(msg)
+        if images.shape[0] != batch:
+            msg = f"input spikes have {images.shape[0]} streams, the state has {batch}"
+            raise SnnError(msg)
+        if mode not in ("bindsnet", "bernoulli"):
+            msg = f"poisson mode must be 'bindsnet' or 'bernoulli', got {mode!r}"
+            raise ValueError(msg)
+        p = self.params
+        if p.one_spike and choice_u is None:
+            msg = "one_spike needs choice_u"
+            raise ValueError(msg)
+        u = self._dummy_u if choice_u is None else np.ascontiguousarray(choice_u, np.float64)
+        t_ = int(n_steps)
+        out = self._kernels.present_images_event_driven(
+            seed, images.reshape(batch, h * w), float(r_on_hz), float(r_off_hz),
+            mode == "bernoulli", t_, float(dt_ms), self._geo, self._ranges, self._w_flat,
+            self._prm, p.adaptive, p.one_spike, self._n_off, self._s_off,
+            state.v, state.refrac, state.theta, state.spk, state.spk_n, u, record_v,
+        )  # fmt: skip
+        v, rf, th, spk, spk_n, raster, v_out, counts, synops, n_active, rmax, bad = out
+        _check_draw(rmax, bad, dt_ms)
+        res = self._result(raster, v_out, counts, synops, t_, batch, record_v)
+        return res, NumbaState(v, rf, th, spk, spk_n), n_active
 
 
 def make_backend(name: str, spec: NetworkSpec, params: LIFParams, device: str = "cpu") -> Backend:

@@ -1,4 +1,4 @@
-"""``nrtool bench snn``: time per presentation of each backend vs a dense numpy network.
+"""``nrtool bench snn`` backend rows: time per presentation of each backend vs dense numpy.
 
 One presentation = Poisson encoding of a 120×160 rate map plus T_sim = 20 ms at dt = 1 ms of the
 default two-layer network, state carried over (warm state after a few presentations), single
@@ -14,9 +14,11 @@ Columns: ``ms_per_presentation`` (encode + network, per stream), ``network_ms`` 
 network, per stream), ``ratio`` = baseline / ours, ``floor_ms`` / ``floor_ratio`` (numba, B = 1:
 the event-driven arithmetic floor, i.e. the same number of scattered weight additions plus the
 dense branch-free LIF update of every neuron at every step, with no spike lists, rasters or
-bookkeeping; ratio = network_ms / floor_ms),
-and ``speedup_vs_bindsnet`` against BindsNET's reference time of about 34 ms per presentation on
-this class of CPU (the paper's ROS node: 123 ms).
+bookkeeping; ratio = network_ms / floor_ms). Every number is measured in the run.
+
+The rows against BindsNET (a whole presentation, rate map to decoding, on the same network and
+input spikes) are :mod:`nrtool.experiments.bench_snn`'s: they need the decoder, which this
+package may not import.
 """
 
 from __future__ import annotations
@@ -35,12 +37,7 @@ from nrtool.snn.functional import lif_params
 from nrtool.snn.networks import build_network
 from nrtool.transforms.event_image import rate_map
 
-__all__ = ["BINDSNET_MS", "PAPER_MS", "event_image", "run"]
-
-#: BindsNET 0.3 on this class of CPU, one presentation of the paper's network (issue text).
-BINDSNET_MS = 34.0
-#: The paper's "SNN simulation" time per iteration (its table of computation times).
-PAPER_MS = 123.0
+__all__ = ["event_image", "run"]
 
 
 def event_image(density: float, rng: np.random.Generator, hw: tuple[int, int] = (120, 160)) -> Any:
@@ -135,7 +132,6 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
                         "input_spikes": trains.n_spikes / batch,
                         "synops": float(res.synops.mean()),
                         "spikes_match": _same(res, base_res),
-                        "speedup_vs_bindsnet": BINDSNET_MS / ms if ms > 0 else None,
                     }
                     if name == "numba" and batch == 1:
                         floor = _floor_ms(bk, int(res.synops[0]), reps, rng)  # type: ignore[arg-type]

@@ -1,27 +1,52 @@
 """Event-driven CPU kernel of the C-SNN (numba), the fast path of :mod:`nrtool.snn.functional`.
 
-Per step, only the spikes of the previous step do synaptic work: each one scatters its
-precomputed synapses (:func:`fanout_tables`, CSR by source neuron: target index and weight) into
-the target layer's input buffer (an input pixel of the 8×8/4 layer reaches at most
-2×2 L1 neurons, an L1 neuron at most 2×2 L2 neurons), so the cost falls with the number of input
-events. The LIF update that follows is dense but small (29×39 + 13×18 neurons). Operations and
-their float32 order are exactly those of :func:`nrtool.snn.functional.lif_step`; with the
-exact-sum weights (:mod:`nrtool.snn.networks`) the scatter order cannot change a sum, so this
-kernel agrees with the dense references spike for spike.
+Per step, only the spikes of the previous step do synaptic work: each one adds its kernel
+weights to the targets it reaches (an input pixel of the 8×8/4 layer reaches at most 2×2 L1
+neurons, an L1 neuron at most 2×2 L2 neurons), so the cost falls with the number of input
+events. The targets are computed, not looked up: a source neuron ``(c, y, x)`` reaches the rows
+``i`` with ``s·i ≤ y < s·i + k`` (a per-row range table of the source's height) and likewise the
+columns, with weight ``K[o, c, y − s·i, x − s·j]``; these tables and the kernels take a few kB,
+where a CSR table of every synapse (:func:`fanout_tables`, kept as the tests' reference) takes
+72 k entries and 150 kB of pointers for the input layer alone. The common case (one channel, a
+spike away from the border, ``k = 2·s``: two rows × two columns) is straight-line code. The
+LIF update that follows is dense but small (29×39 + 13×18 neurons), 8 neurons per vector
+instruction; a step's spikes are then collected 8 flags per word test. Operations and their
+float32 order are exactly those of :func:`nrtool.snn.functional.lif_step`; a target receives
+at most one addition per source spike, in the order of the spike list, so the sums do not
+depend on the order inside a spike's fan-out, and with the exact-sum weights
+(:mod:`nrtool.snn.networks`) not even on the spike order: this kernel agrees with the dense
+references spike for spike.
 
-The layout is flat so that any number of layers and channels compiles to one function: the
-fan-out tables of all connections are concatenated (offsets ``fan_off``, ``syn_off``); neuron
+The layout is flat so that any number of layers and channels compiles to one function: neuron
 state of all non-input layers is concatenated per stream at ``n_off[l]``; last-step spike lists
-of all layers (input first) at ``s_off[l]``.
+of all layers (input first) at ``s_off[l]``; the geometry of connection l is row l of ``geo``
+(:func:`connection_geometry`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any, cast
+
 import numba
 import numpy as np
+from numba.cpython.unsafe.numbers import trailing_zeros
 from numpy.typing import NDArray
 
-__all__ = ["fanout_tables", "floor_kernel", "run_event_driven"]
+from nrtool.snn.encode import _draw
+
+#: count trailing zeros (an LLVM intrinsic numba calls by this object; typed for mypy)
+_ctz = cast("Callable[[np.uint64], int]", trailing_zeros)
+
+__all__ = [
+    "GEO_FIELDS",
+    "connection_geometry",
+    "fanout_tables",
+    "floor_kernel",
+    "present_event_driven",
+    "present_images_event_driven",
+    "run_event_driven",
+]
 
 
 def fanout_tables(
@@ -32,7 +57,7 @@ def fanout_tables(
 ) -> tuple[NDArray[np.int64], NDArray[np.uint32], NDArray[np.float32]]:
     """Precompute, per source neuron, the synapses it drives (CSR by source, C order).
 
-    The kernel then scatters a spike with one indexed add per synapse and no integer division.
+    The reference for the kernel's computed fan-out (tests; the kernel does not use it).
 
     Args:
         in_shape: source ``(C_in, H_in, W_in)``.
@@ -65,16 +90,54 @@ def fanout_tables(
     )
 
 
+#: columns of :func:`connection_geometry`'s rows
+GEO_FIELDS = (
+    "c_in", "h_in", "w_in", "c_out", "h_out", "w_out", "kernel", "stride",
+    "w_off", "rows_off", "cols_off",
+)  # fmt: skip
+
+
+def connection_geometry(
+    layers: list[tuple[tuple[int, int, int], tuple[int, int, int], int, int]],
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Geometry rows and target-range tables of the connections, for the kernel.
+
+    Args:
+        layers: per connection ``(in_shape, out_shape, kernel, stride)``, shapes ``(C, H, W)``.
+
+    Returns:
+        ``geo`` int64 (L, 11) with the columns of :data:`GEO_FIELDS` (``w_off``: offset of the
+        connection's kernel in the concatenated flat kernels) and ``ranges`` int64: for
+        connection l, ``ranges[rows_off + y]`` / ``ranges[rows_off + h_in + y]`` are the first
+        and one-past-last target rows that source row y reaches (``s·i ≤ y < s·i + k``,
+        ``0 ≤ i < h_out``), and the same for columns at ``cols_off``.
+    """
+    geo = np.zeros((len(layers), len(GEO_FIELDS)), np.int64)
+    parts: list[NDArray[np.int64]] = []
+    off = 0
+    w_off = 0
+    for li, ((ci, hi, wi), (co, ho, wo), k, st) in enumerate(layers):
+        row = [ci, hi, wi, co, ho, wo, k, st, w_off, off, off + 2 * hi]
+        geo[li] = row
+        for n_in, n_out in ((hi, ho), (wi, wo)):
+            pos = np.arange(n_in)
+            lo = np.clip(-((k - 1 - pos) // st), 0, n_out)  # ceil((y − k + 1)/s), clipped
+            hi_ = np.clip(pos // st + 1, 0, n_out)
+            hi_ = np.maximum(hi_, lo)
+            parts.extend([lo.astype(np.int64), hi_.astype(np.int64)])
+            off += 2 * n_in
+        w_off += co * ci * k * k
+    return geo, np.concatenate(parts) if parts else np.zeros(0, np.int64)
+
+
 @numba.njit(cache=True)
 def run_event_driven(
     ptr: NDArray[np.int64],
     idx: NDArray[np.int32],
     n_steps: int,
-    fan_ptr: NDArray[np.int64],
-    fan_tgt: NDArray[np.uint32],
-    fan_w: NDArray[np.float32],
-    fan_off: NDArray[np.int64],
-    syn_off: NDArray[np.int64],
+    geo: NDArray[np.int64],
+    ranges: NDArray[np.int64],
+    w_flat: NDArray[np.float32],
     prm: NDArray[np.float32],
     adaptive: bool,
     one_spike: bool,
@@ -98,11 +161,9 @@ def run_event_driven(
         ptr: int64 (B·T + 1,) CSR pointers of the input spikes (see ``SpikeTrains``).
         idx: int32 (n,) flat input-neuron indices.
         n_steps: T.
-        fan_ptr: int64 concatenated per-connection CSR pointers of :func:`fanout_tables`.
-        fan_tgt: uint32 concatenated target neurons (layer-local indices).
-        fan_w: float32 concatenated weights in mV.
-        fan_off: int64 (L + 1,) offsets of each connection's pointers in ``fan_ptr``.
-        syn_off: int64 (L + 1,) offsets of each connection's synapses in ``fan_tgt``.
+        geo: int64 (L, 11) connection geometry (:func:`connection_geometry`).
+        ranges: int64 target-range tables (:func:`connection_geometry`).
+        w_flat: float32 the kernels of all connections, flat in C order, at ``geo[l, 8]``.
         prm: float32 (L, 9) LIF constants in ``LIFParams`` field order.
         adaptive: adaptive threshold on.
         one_spike: one spike per layer and step.
@@ -115,8 +176,9 @@ def run_event_driven(
         spk_n: int64 (B, L + 1) lengths of those lists (in/out).
         choice_u: float64 (B, T, L) uniforms for ``one_spike`` (any shape when off).
         rec_v: record membrane potentials into ``v_out``.
-        raster: bool (T, B, N) output raster, zero on entry.
-        v_out: float32 (T, B, N) when ``rec_v``.
+        raster: bool (T·B·N,) output rasters, zero on entry, one block per layer: layer l
+            at ``T·B·n_off[l]``, laid out (T, B, n_l).
+        v_out: float32, the same layout as ``raster``, when ``rec_v``.
         counts: int64 (B, L + 1) spike counts per layer (accumulated).
         synops: int64 (B,) synaptic additions (accumulated).
     """
@@ -124,7 +186,14 @@ def run_event_driven(
     n_layers = prm.shape[0]
     n_total = n_off[n_layers]
     x = np.zeros(n_total, np.float32)
-    fired = np.zeros(n_total, np.bool_)
+    # Spike flags per layer, each layer's block padded to a multiple of 8 bytes and 8-aligned:
+    # the spikes of a step are collected by scanning 8 flags at a time (one word test), and the
+    # padding bytes are never written, so they stay 0.
+    f_off = np.zeros(n_layers + 1, np.int64)
+    for ly in range(n_layers):
+        f_off[ly + 1] = f_off[ly] + (n_off[ly + 1] - n_off[ly] + 7) // 8 * 8
+    fired = np.zeros(f_off[n_layers], np.uint8)
+    fired_w = fired.view(np.uint64)
     cur = np.empty(spk.shape[1], np.int32)
     cur_n = np.zeros(n_layers + 1, np.int64)
     for b in range(batch):
@@ -133,21 +202,55 @@ def run_event_driven(
         tb = theta[b]
         for t in range(n_steps):
             # 1. All connection inputs from the spikes as they stood after step t-1: each
-            #    source spike adds its precomputed synapses (exact sums: order is irrelevant).
+            #    source spike (c, y, x) adds K[o, c, y − s·i, x − s·j] to every target (o, i, j)
+            #    it reaches; a target gets one addition per spike, in spike-list order.
             x[:] = 0.0
             for ly in range(n_layers):
-                p0 = fan_off[ly]
-                w0 = syn_off[ly]
+                ci = geo[ly, 0]
+                hi = geo[ly, 1]
+                wi = geo[ly, 2]
+                co = geo[ly, 3]
+                ho = geo[ly, 4]
+                wo = geo[ly, 5]
+                k = geo[ly, 6]
+                st = geo[ly, 7]
+                w0 = geo[ly, 8]
+                r0 = geo[ly, 9]
+                c0 = geo[ly, 10]
                 base_x = n_off[ly]
                 src0 = s_off[ly]
+                hw = hi * wi
                 ns = 0
                 for q in range(spk_n[b, ly]):
-                    g = spk[b, src0 + q]
-                    a = fan_ptr[p0 + g]
-                    e = fan_ptr[p0 + g + 1]
-                    ns += e - a
-                    for z in range(w0 + a, w0 + e):
-                        x[base_x + fan_tgt[z]] += fan_w[z]
+                    g = np.int64(spk[b, src0 + q])
+                    c = 0
+                    if ci > 1:
+                        c = g // hw
+                        g -= c * hw
+                    yy = g // wi
+                    xx = g - yy * wi
+                    i0 = ranges[r0 + yy]
+                    i1 = ranges[r0 + hi + yy]
+                    j0 = ranges[c0 + xx]
+                    j1 = ranges[c0 + wi + xx]
+                    ns += co * (i1 - i0) * (j1 - j0)
+                    if co == 1 and i1 - i0 == 2 and j1 - j0 == 2:
+                        # The common case (one channel, a spike away from the border, k = 2s):
+                        # its four targets in straight-line code, no loop exits to mispredict.
+                        wr = w0 + c * k * k + (yy - st * i0) * k + xx - st * j0
+                        tr = base_x + i0 * wo + j0
+                        x[tr] += w_flat[wr]
+                        x[tr + 1] += w_flat[wr - st]
+                        x[tr + wo] += w_flat[wr - st * k]
+                        x[tr + wo + 1] += w_flat[wr - st * k - st]
+                        continue
+                    for o in range(co):
+                        wk = w0 + (o * ci + c) * k * k
+                        for i in range(i0, i1):
+                            wr = wk + (yy - st * i) * k + xx
+                            tr = base_x + (o * ho + i) * wo
+                            for j in range(j0, j1):
+                                x[tr + j] += w_flat[wr - st * j]
                 synops[b] += ns
             # 2. Input layer: this step's Poisson spikes.
             a = ptr[b * n_steps + t]
@@ -170,20 +273,23 @@ def run_event_driven(
                 lb = prm[ly, 8]
                 lo = n_off[ly]
                 hi = n_off[ly + 1]
+                nl = hi - lo
+                f0 = f_off[ly]
                 # Layer-local slices indexed from 0: provably non-negative indices let LLVM
-                # drop numba's wrap-around checks and vectorise the loop.
+                # drop numba's wrap-around checks and vectorise the loop. x is loaded
+                # unconditionally (v + x is then selected): same values, plain vector loads.
                 vl = vb[lo:hi]
                 rl = rb[lo:hi]
                 tl = tb[lo:hi]
                 xl = x[lo:hi]
-                fl = fired[lo:hi]
-                n_fired = 0
+                fl = fired[f0 : f0 + nl]
                 if adaptive:
-                    for u in range(hi - lo):
+                    for u in range(nl):
                         vv = decay * (vl[u] - rest) + rest
                         th = tl[u] * th_dec
                         rr = rl[u]
-                        vv = vv + xl[u] if rr <= 0 else vv
+                        xv = xl[u]
+                        vv = vv + xv if rr <= 0 else vv
                         rr = rr - dt
                         sp = vv >= thresh + th
                         rl[u] = t_ref if sp else rr
@@ -191,26 +297,30 @@ def run_event_driven(
                         tl[u] = th + th_plus if sp else th
                         vl[u] = max(vv, lb)
                         fl[u] = sp
-                        n_fired += sp
                 else:
-                    for u in range(hi - lo):
+                    for u in range(nl):
                         vv = decay * (vl[u] - rest) + rest
                         rr = rl[u]
-                        vv = vv + xl[u] if rr <= 0 else vv
+                        xv = xl[u]
+                        vv = vv + xv if rr <= 0 else vv
                         rr = rr - dt
                         sp = vv >= thresh + tl[u]
                         rl[u] = t_ref if sp else rr
                         vv = reset if sp else vv
                         vl[u] = max(vv, lb)
                         fl[u] = sp
-                        n_fired += sp
                 out0 = s_off[ly + 1]
                 nc = 0
-                if n_fired > 0:  # most steps of a sparse input fire nothing: skip the scan
-                    for u in range(hi - lo):
-                        if fl[u]:
-                            cur[out0 + nc] = u
-                            nc += 1
+                # Collect this step's spikes in C order, 8 flags per word test (most words of
+                # a sparse input are 0); in a nonzero word each flag byte is 0 or 1, so the
+                # lowest set bit over 8 is the next spiking neuron (little-endian words).
+                for wi_ in range(f0 // 8, f_off[ly + 1] // 8):
+                    wd = fired_w[wi_]
+                    base_u = wi_ * 8 - f0
+                    while wd != 0:
+                        cur[out0 + nc] = base_u + (np.int64(_ctz(wd)) >> 3)
+                        nc += 1
+                        wd &= wd - np.uint64(1)
                 if one_spike and nc > 0:
                     j = int(choice_u[b, t, ly] * nc)
                     j = min(j, nc - 1)
@@ -218,17 +328,149 @@ def run_event_driven(
                     nc = 1
                 cur_n[ly + 1] = nc
                 counts[b, ly + 1] += nc
+                r_base = n_steps * batch * lo + (t * batch + b) * nl
                 for q in range(nc):
-                    raster[t, b, lo + cur[out0 + q]] = True
+                    raster[r_base + cur[out0 + q]] = True
                 if rec_v:
-                    for gi in range(lo, hi):
-                        v_out[t, b, gi] = vb[gi]
+                    for u in range(nl):
+                        v_out[r_base + u] = vl[u]
             # 4. This step's spikes become the sources of step t+1.
             for ly in range(n_layers + 1):
                 o0 = s_off[ly]
                 for q in range(cur_n[ly]):
                     spk[b, o0 + q] = cur[o0 + q]
                 spk_n[b, ly] = cur_n[ly]
+
+
+@numba.njit(cache=True)
+def present_event_driven(
+    ptr: NDArray[np.int64],
+    idx: NDArray[np.int32],
+    n_steps: int,
+    geo: NDArray[np.int64],
+    ranges: NDArray[np.int64],
+    w_flat: NDArray[np.float32],
+    prm: NDArray[np.float32],
+    adaptive: bool,
+    one_spike: bool,
+    n_off: NDArray[np.int64],
+    s_off: NDArray[np.int64],
+    v: NDArray[np.float32],
+    refrac: NDArray[np.float32],
+    theta: NDArray[np.float32],
+    spk: NDArray[np.int32],
+    spk_n: NDArray[np.int64],
+    choice_u: NDArray[np.float64],
+    rec_v: bool,
+) -> tuple[
+    NDArray[np.float32],
+    NDArray[np.float32],
+    NDArray[np.float32],
+    NDArray[np.int32],
+    NDArray[np.int64],
+    NDArray[np.bool_],
+    NDArray[np.float32],
+    NDArray[np.int64],
+    NDArray[np.int64],
+]:  # pragma: no cover - compiled
+    """One presentation without touching the input state (:func:`run_event_driven`'s args).
+
+    The copies of the state and the monitors are made here, in one compiled call, instead of
+    by a dozen numpy calls from Python (a presentation at 2 % input density is ~0.1 ms, and
+    each of those calls costs about a microsecond).
+
+    Returns:
+        New ``v``, ``refrac``, ``theta``, ``spk``, ``spk_n``, then ``raster`` and ``v_out``
+        (flat, one (T, B, n_l) block per layer; ``v_out`` is empty unless ``rec_v``),
+        ``counts`` int64 (B, L + 1) and ``synops`` int64 (B,).
+    """
+    batch = v.shape[0]
+    n_total = n_off[n_off.shape[0] - 1]
+    v2 = v.copy()
+    r2 = refrac.copy()
+    th2 = theta.copy()
+    spk2 = spk.copy()
+    spk_n2 = spk_n.copy()
+    raster = np.zeros(n_steps * batch * n_total, np.bool_)
+    v_out = np.zeros(n_steps * batch * n_total if rec_v else 0, np.float32)
+    counts = np.zeros((batch, prm.shape[0] + 1), np.int64)
+    synops = np.zeros(batch, np.int64)
+    run_event_driven(
+        ptr, idx, n_steps, geo, ranges, w_flat, prm, adaptive, one_spike, n_off, s_off,
+        v2, r2, th2, spk2, spk_n2, choice_u, rec_v, raster, v_out, counts, synops,
+    )  # fmt: skip
+    return v2, r2, th2, spk2, spk_n2, raster, v_out, counts, synops
+
+
+@numba.njit(cache=True)
+def present_images_event_driven(
+    seed: int,
+    images: NDArray[np.int8],
+    r_on_hz: float,
+    r_off_hz: float,
+    bernoulli: bool,
+    n_steps: int,
+    dt_ms: float,
+    geo: NDArray[np.int64],
+    ranges: NDArray[np.int64],
+    w_flat: NDArray[np.float32],
+    prm: NDArray[np.float32],
+    adaptive: bool,
+    one_spike: bool,
+    n_off: NDArray[np.int64],
+    s_off: NDArray[np.int64],
+    v: NDArray[np.float32],
+    refrac: NDArray[np.float32],
+    theta: NDArray[np.float32],
+    spk: NDArray[np.int32],
+    spk_n: NDArray[np.int64],
+    choice_u: NDArray[np.float64],
+    rec_v: bool,
+) -> tuple[Any, ...]:  # pragma: no cover - compiled
+    """Encode int8 event images and present them, in one compiled call.
+
+    The trains are :func:`nrtool.snn.encode.encode_images`' (the same ``_draw`` on the same
+    seed) and the network is :func:`present_event_driven`; only the Python between them is
+    gone (wrappers, the trains' container, a dispatch and three boxed arrays).
+
+    Args:
+        seed: the encoder's draw (:func:`~nrtool.snn.encode.draw_seed`).
+        images: int8 (B, H·W) event images.
+        r_on_hz: rate of ON pixels in Hz.
+        r_off_hz: rate of OFF pixels in Hz.
+        bernoulli: the ``bernoulli`` Poisson mode instead of ``bindsnet``.
+        n_steps: T.
+        dt_ms: step in ms.
+        geo: see :func:`run_event_driven` (from here on, the same arguments).
+        ranges: see :func:`run_event_driven`.
+        w_flat: see :func:`run_event_driven`.
+        prm: see :func:`run_event_driven`.
+        adaptive: see :func:`run_event_driven`.
+        one_spike: see :func:`run_event_driven`.
+        n_off: see :func:`run_event_driven`.
+        s_off: see :func:`run_event_driven`.
+        v: see :func:`run_event_driven` (input state, not modified).
+        refrac: see :func:`run_event_driven`.
+        theta: see :func:`run_event_driven`.
+        spk: see :func:`run_event_driven`.
+        spk_n: see :func:`run_event_driven`.
+        choice_u: see :func:`run_event_driven`.
+        rec_v: see :func:`run_event_driven`.
+
+    Returns:
+        :func:`present_event_driven`'s nine arrays, then int64 (B,) the nonzero pixels per
+        image, the largest rate used and whether a rate was invalid (the caller raises then).
+    """
+    ptr, idx, n_active, rmax, bad = _draw(
+        seed, np.zeros((0, 0), np.float32), images, r_on_hz, r_off_hz, n_steps, dt_ms, bernoulli
+    )
+    v2, r2, th2, spk2, spk_n2, raster, v_out, counts, synops = present_event_driven(
+        ptr, idx, n_steps, geo, ranges, w_flat, prm, adaptive, one_spike, n_off, s_off,
+        v, refrac, theta, spk, spk_n, choice_u, rec_v,
+    )  # fmt: skip
+    return (
+        v2, r2, th2, spk2, spk_n2, raster, v_out, counts, synops, n_active, rmax, bad,
+    )  # fmt: skip
 
 
 @numba.njit(cache=True)

@@ -3,6 +3,8 @@
 Per presentation (``algorithms.md`` §3–§6): event image at sensor resolution → binary erosion
 ``s_BE`` (E′) → resize to ``input_hw`` (P, OR-pooling by default) → rate map (r_ON, r_OFF) →
 Poisson trains (S, from the caller's generator) → network (N) for ``T = t_sim/dt`` steps. The
+rate map and the encoding run as one pass over the image's nonzero pixels
+(:func:`~nrtool.snn.encode.encode_images`, the same trains as ``encode(rate_map(image))``). The
 network state carries over between presentations unless ``reset_between_frames`` (A11). Only
 ``t_sim`` of simulated time elapses per presentation; wall-clock gaps are not simulated.
 
@@ -22,10 +24,10 @@ from numpy.typing import NDArray
 from nrtool.core.records import SpikeRecord
 from nrtool.snn.backends import Backend, RunResult, make_backend
 from nrtool.snn.config import SnnConfig
-from nrtool.snn.encode import SpikeTrains, encode
+from nrtool.snn.encode import draw_seed, encode, encode_images
 from nrtool.snn.functional import lif_params
 from nrtool.snn.networks import NetworkSpec, build_network
-from nrtool.transforms.event_image import binary_erosion, rate_map, resize_event_image
+from nrtool.transforms.event_image import binary_erosion, resize_event_image
 
 __all__ = ["SnnRunner", "preprocess", "present", "records_from_result"]
 
@@ -56,16 +58,17 @@ def records_from_result(
 ) -> list[SpikeRecord]:
     """Split a batched :class:`RunResult` into one record per stream."""
     batch = res.counts.shape[0]
+    names = spec.layer_names
     out = []
     for b in range(batch):
-        rasters = tuple(r[:, b] for r in res.rasters)
+        rasters = tuple([r[:, b] for r in res.rasters])
         out.append(
             SpikeRecord(
                 t_us=int(t_us[b]),
                 dt_ms=cfg.dt_ms,
                 t_sim_ms=cfg.t_sim_ms,
                 output=rasters[-1],
-                layer_names=spec.layer_names,
+                layer_names=names,
                 layer_counts=res.counts[b],
                 synops=int(res.synops[b]),
                 rasters=rasters if cfg.record_rasters else None,
@@ -105,17 +108,36 @@ def present(
     imgs = np.asarray(inputs, np.int8)
     if imgs.ndim == 2:
         imgs = imgs[None]
+    # A read-only view (the caller's array keeps its flags): the records' input images are
+    # views of it that SpikeRecord then takes as they are.
+    imgs = imgs.view()
+    imgs.flags.writeable = False
     batch = imgs.shape[0]
     t0 = time.perf_counter()
     if cfg.reset_between_frames:
         state = backend.reset_state(state)
-    rates = np.stack([rate_map(im, cfg.r_on_hz, cfg.r_off) for im in imgs])
-    trains: SpikeTrains = encode(rates, cfg.n_steps, cfg.dt_ms, rng, cfg.poisson_mode)
-    u = rng.random((batch, cfg.n_steps, len(backend.spec.layers))) if cfg.neuron.one_spike else None
-    res, state = backend.run(trains, state, u, record_v=cfg.record_v)
+    n_l = len(backend.spec.layers)
+    fused = getattr(backend, "present_images", None)
+    if fused is not None:
+        # numba: rate map, encoding and network in one compiled call; the generator gives
+        # the encoder's seed first and then the one_spike uniforms, as below.
+        seed = draw_seed(rng)
+        u = rng.random((batch, cfg.n_steps, n_l)) if cfg.neuron.one_spike else None
+        res, state, n_active = fused(
+            imgs, cfg.r_on_hz, cfg.r_off, cfg.n_steps, cfg.dt_ms, cfg.poisson_mode, seed,
+            state, u, record_v=cfg.record_v,
+        )  # fmt: skip
+    else:
+        # Rate map and Poisson encoding in one pass over the images' nonzero pixels: the same
+        # trains as encode(rate_map(image)) (nrtool.snn.encode.encode_images).
+        trains, n_active = encode_images(
+            imgs, cfg.r_on_hz, cfg.r_off, cfg.n_steps, cfg.dt_ms, rng, cfg.poisson_mode
+        )
+        u = rng.random((batch, cfg.n_steps, n_l)) if cfg.neuron.one_spike else None
+        res, state = backend.run(trains, state, u, record_v=cfg.record_v)
     dt = time.perf_counter() - t0
     ts = list(t_us) if t_us is not None else [0] * batch
-    ne = list(n_events) if n_events is not None else [int(np.count_nonzero(im)) for im in imgs]
+    ne = list(n_events) if n_events is not None else n_active.tolist()
     recs = records_from_result(
         res, backend.spec, cfg, t_us=ts, images=list(imgs), n_events=ne, compute_s=dt
     )

@@ -198,5 +198,10 @@ def rate_map(
     """
     r_off = r_on_hz / 2.0 if r_off_hz is None else r_off_hz
     img = np.asarray(image)
-    out = np.where(img > 0, np.float32(r_on_hz), np.where(img < 0, np.float32(r_off), 0))
-    return out.astype(np.float32)[None]
+    # Two masked fills into zeros: the same float32 values as a nested np.where, in about a
+    # third of the time (no float temporaries, no final cast). The SNN runner does not build
+    # this map at all (nrtool.snn.encode.encode_images draws from the image directly).
+    out = np.zeros((1, *img.shape), np.float32)
+    np.copyto(out[0], np.float32(r_on_hz), where=img > 0)
+    np.copyto(out[0], np.float32(r_off), where=img < 0)
+    return out

@@ -21,3 +21,5 @@ def test_bench_rows_have_the_required_keys_and_matching_spikes() -> None:
     assert all(r["spikes_match"] for r in rows)
     assert all(r["ms_per_presentation"] > 0 for r in rows)
     assert any("floor_ratio" in r for r in rows)
+    # every number is measured: nothing is derived from a reference constant
+    assert all(not k.startswith("speedup") for r in rows for k in r)
