@@ -27,7 +27,7 @@ _BENCHES = {
     ),
     "trial": (
         "nrtool.experiments.bench_trial",
-        "One 12 s Task 1 trial with SNN feedback vs real time.",
+        "One 12 s Task 1 trial with SNN feedback per renderer vs TinyRenderer (same run).",
     ),
     "startup": (
         "nrtool.cli.startup_bench",

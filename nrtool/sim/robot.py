@@ -155,6 +155,11 @@ JOINT_ACC_LIMITS = (1.0, 1.0, 1.0, 1.0, 10.0, 10.0, 10.0)
 # -- small rotation helpers (numpy) --------------------------------------------------------
 
 
+#: the 6×6 identity of the damped least-squares solve (allocated once)
+_EYE6 = np.eye(6)
+_EYE6.setflags(write=False)
+
+
 def _rot_rpy(rpy: ArrayLike) -> NDArray[np.float64]:
     """URDF fixed-axis rpy: R = Rz(yaw) · Ry(pitch) · Rx(roll)."""
     r, p, y = (float(v) for v in np.asarray(rpy, dtype=np.float64))
@@ -583,13 +588,22 @@ class Gen3:
         limit); the scene's base position keeps the tasks' swerves clear of that.
         """
         lam2 = self.config.damping**2
+        # the common case first: no joint reaches a limit (the loop below computes exactly this
+        # as its first iteration, so the result is the same either way)
+        # (Fortran order, as the loop's boolean column selection j[:, free] leaves it: BLAS
+        # then takes the same path and the result is bit-identical)
+        jf = np.asfortranarray(j)
+        qdot = jf.T @ np.linalg.solve(jf @ jf.T + lam2 * _EYE6, twist)
+        q_new = self.q + qdot * dt
+        if not ((q_new > self.upper) | (q_new < self.lower)).any():
+            return qdot
         free = np.ones(7, dtype=bool)
         fixed = np.zeros(7)
         for _ in range(4):
             jf = j[:, free]
             rest = twist - j[:, ~free] @ fixed[~free]
             qdot = np.zeros(7)
-            qdot[free] = jf.T @ np.linalg.solve(jf @ jf.T + lam2 * np.eye(6), rest)
+            qdot[free] = jf.T @ np.linalg.solve(jf @ jf.T + lam2 * _EYE6, rest)
             qdot[~free] = fixed[~free]
             q_new = self.q + qdot * dt
             hit = free & ((q_new > self.upper) | (q_new < self.lower))
@@ -650,8 +664,8 @@ class Gen3:
             # one call for the seven joints (the same state as seven resetJointState calls)
             pb.resetJointStatesMultiDof(
                 self.body, self.joint_ids,
-                targetValues=[[float(self.q[i])] for i in self.joint_ids],
-                targetVelocities=[[float(self.qdot[i])] for i in self.joint_ids],
+                targetValues=self.q[self.joint_ids, None].tolist(),
+                targetVelocities=self.qdot[self.joint_ids, None].tolist(),
                 physicsClientId=self.cid,
             )  # fmt: skip
         else:
