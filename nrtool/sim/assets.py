@@ -22,6 +22,7 @@ temporary name, then renamed, so concurrent processes never see partial files.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 import os
@@ -30,6 +31,7 @@ import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -48,6 +50,8 @@ __all__ = [
     "spiky_sphere_mesh",
     "texture",
 ]
+
+_T = TypeVar("_T")
 
 TEX = 256
 SPIKE_TIP = 1.6  # spike tip radius / core radius (§7.3)
@@ -220,17 +224,46 @@ TEXTURES: dict[str, Callable[[], NDArray[np.uint8]]] = {
 
 
 def texture(name: str) -> NDArray[np.uint8]:
-    """Return a named texture, uint8 (256, 256, 3) RGB."""
-    try:
-        fn = TEXTURES[name]
-    except KeyError:
+    """Return a named texture, uint8 (256, 256, 3) RGB, read-only.
+
+    Generated once per process and shared (every trial of a worker uses the same arrays; the
+    generators are deterministic, so caching changes nothing but the set-up time).
+    """
+    if name not in TEXTURES:
         msg = f"unknown texture {name!r}; known: {', '.join(sorted(TEXTURES))}"
-        raise KeyError(msg) from None
-    out: NDArray[np.uint8] = fn()
+        raise KeyError(msg)
+    return _texture(name)
+
+
+@functools.cache
+def _texture(name: str) -> NDArray[np.uint8]:
+    out: NDArray[np.uint8] = TEXTURES[name]()
+    out.setflags(write=False)
     return out
 
 
+@functools.cache
+def _texture_png(name: str) -> bytes:
+    return encode_png(texture(name))
+
+
 # -- meshes --------------------------------------------------------------------------------
+
+
+def _shared(fn: Callable[..., _T]) -> Callable[..., _T]:
+    """Cache a deterministic generator per process; its arrays become read-only (shared)."""
+    cached = functools.cache(fn)
+
+    @functools.wraps(fn)
+    def wrapper(*args: object) -> _T:
+        out = cached(*args)
+        parts = (out.vertices, out.faces) if isinstance(out, MeshData) else out
+        for a in parts if isinstance(parts, tuple) else ():
+            if isinstance(a, np.ndarray):
+                a.setflags(write=False)
+        return out
+
+    return wrapper
 
 
 @dataclass(frozen=True, slots=True)
@@ -300,6 +333,7 @@ def _fan(
     return ordered, tris
 
 
+@_shared
 def buckyball_mesh(radius: float = 1.0) -> MeshData:
     """Truncated icosahedron with circumradius ``radius`` (12 pentagons + 20 hexagons)."""
     v, f = _icosahedron()
@@ -355,6 +389,7 @@ def _frame_from_z(d: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.stack([x, np.cross(z, x), z], axis=1)
 
 
+@_shared
 def spike_frames(core_radius: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Base positions (42, 3) and rotation matrices (42, 3, 3) of the spiky sphere's cones."""
     dirs = icosphere(1).vertices
@@ -364,11 +399,13 @@ def spike_frames(core_radius: float) -> tuple[NDArray[np.float64], NDArray[np.fl
     return pos, rots
 
 
+@_shared
 def spike_cone(core_radius: float) -> MeshData:
     """The cone used for every spike (tip at 1.6 × core radius from the centre)."""
     return cone_mesh(0.28 * core_radius, (SPIKE_TIP - 0.9) * core_radius, 6)
 
 
+@_shared
 def spiky_sphere_mesh(core_radius: float) -> MeshData:
     """Visual mesh: icosphere(1) core plus one hexagonal cone per core vertex."""
     core = icosphere(1)
@@ -384,6 +421,7 @@ def spiky_sphere_mesh(core_radius: float) -> MeshData:
     return MeshData(np.vstack(verts), np.vstack(faces))
 
 
+@_shared
 def rock_mesh(radius: float, seed: int) -> MeshData:
     """A seeded rock: icosphere(3) with Gaussian bumps (3 octaves), squashed (1, 0.8, 0.65)."""
     rng = np.random.default_rng(seed)
@@ -426,6 +464,10 @@ def mesh_to_obj(mesh: MeshData, name: str = "mesh") -> str:
     return "\n".join(lines) + "\n"
 
 
+#: (id(mesh), stem) → (mesh, OBJ bytes), for the cached meshes above
+_OBJ_TEXT: dict[tuple[int, str], tuple[MeshData, bytes]] = {}
+
+
 class AssetCache:
     """Content-addressed asset files on disk.
 
@@ -448,11 +490,16 @@ class AssetCache:
 
     def texture_png(self, name: str) -> Path:
         """The PNG of a named texture."""
-        return self._write(f"tex_{name}", ".png", encode_png(texture(name)))
+        return self._write(f"tex_{name}", ".png", _texture_png(name))
 
     def mesh_obj(self, stem: str, mesh: MeshData) -> Path:
-        """An OBJ file for a mesh."""
-        return self._write(stem, ".obj", mesh_to_obj(mesh, stem).encode())
+        """An OBJ file for a mesh (its text is built once per mesh object and stem)."""
+        key = (id(mesh), stem)
+        hit = _OBJ_TEXT.get(key)
+        if hit is None or hit[0] is not mesh:
+            hit = (mesh, mesh_to_obj(mesh, stem).encode())
+            _OBJ_TEXT[key] = hit  # keeps the mesh alive, so its id is never reused
+        return self._write(stem, ".obj", hit[1])
 
     def text(self, stem: str, suffix: str, text: str) -> Path:
         """Any text asset (e.g. the generated URDF)."""

@@ -36,6 +36,7 @@ fraction, SNN input pixels) are compared in ``tests/unit/sim/test_raster.py`` an
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -102,9 +103,22 @@ def cube_geometry(half: Sequence[float]) -> Geometry:
 def read_obj(path: Path, scale: Sequence[float] = (1.0, 1.0, 1.0)) -> Geometry:
     """Triangles of a Wavefront OBJ file (``v``, ``vt``, ``vn``, ``f a/b/c …``; fans polygons).
 
+    Parsed once per process for a given file state (path, size, modification time) and scale;
+    the arrays are read-only (shared by every trial of a worker).
+
     Raises:
         SimError: the file cannot be read or has no faces.
     """
+    try:
+        st = Path(path).stat()
+    except OSError as exc:
+        msg = f"{path}: cannot read the mesh ({exc.strerror or exc})"
+        raise SimError(msg) from None
+    return _read_obj(str(path), tuple(float(x) for x in scale), st.st_size, st.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=256)
+def _read_obj(path: str, scale: tuple[float, ...], _size: int, _mtime_ns: int) -> Geometry:
     try:
         text = Path(path).read_text()
     except OSError as exc:
@@ -141,6 +155,8 @@ def read_obj(path: Path, scale: Sequence[float] = (1.0, 1.0, 1.0)) -> Geometry:
         n = np.cross(pos[:, 1] - pos[:, 0], pos[:, 2] - pos[:, 0])
         nrm = np.repeat(n[:, None, :], 3, axis=1)
     nrm = nrm / np.maximum(np.linalg.norm(nrm, axis=-1, keepdims=True), 1e-12)
+    for a in (pos, nrm, uv):
+        a.setflags(write=False)
     return Geometry(pos, nrm, uv)
 
 

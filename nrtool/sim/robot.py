@@ -155,6 +155,8 @@ JOINT_ACC_LIMITS = (1.0, 1.0, 1.0, 1.0, 10.0, 10.0, 10.0)
 # -- small rotation helpers (numpy) --------------------------------------------------------
 
 
+#: solve_ik results of this process (model, pose, seed, settings) → joint angles [rad]
+_IK_CACHE: dict[tuple[object, ...], NDArray[np.float64]] = {}
 #: the 6×6 identity of the damped least-squares solve (allocated once)
 _EYE6 = np.eye(6)
 _EYE6.setflags(write=False)
@@ -429,6 +431,12 @@ class Gen3:
     ) -> None:
         self.cid = cid
         self.config = config or ArmConfig()
+        # what the arm's kinematics depend on (the URDF is content-addressed): solve_ik's cache key
+        self._model_key = (
+            str(urdf_path),
+            tuple(float(x) for x in base_position),
+            repr(self.config),
+        )
         self.body = int(
             pb.loadURDF(
                 str(urdf_path),
@@ -527,7 +535,15 @@ class Gen3:
         """
         p_des = np.asarray(position, dtype=np.float64)
         r_des = np.asarray(rotation, dtype=np.float64)
-        self.set_joints(q_seed)
+        seed = np.asarray(q_seed, dtype=np.float64)
+        # deterministic in its inputs: a trial's start pose is solved once per process (the
+        # arm then ends in the same state as after the solve: set_joints(q) + r_des)
+        key = (self._model_key, p_des.tobytes(), r_des.tobytes(), seed.tobytes(), iterations, tol)
+        if key in _IK_CACHE:
+            self.set_joints(_IK_CACHE[key])
+            self.r_des = r_des.copy()
+            return self.q.copy()
+        self.set_joints(seed)
         for _ in range(iterations):
             p, r = self.tool_pose()
             err = np.concatenate([p_des - p, rotvec_from_matrix(r_des @ r.T)])
@@ -549,6 +565,7 @@ class Gen3:
             raise SimError(msg)
         self.set_joints(self.q)
         self.r_des = r_des.copy()
+        _IK_CACHE[key] = self.q.copy()
         return self.q.copy()
 
     # -- resolved-rate control ---------------------------------------------------------------
