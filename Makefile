@@ -52,6 +52,7 @@ bench: $(STAMP)  ## benchmarks (not timed tests): each against a same-run baseli
 	$(NRTOOL) bench ingest
 	$(NRTOOL) bench snn
 	$(NRTOOL) bench trial
+	$(NRTOOL) bench startup
 
 # Peer simulators for `nrtool bench snn --peer` (issue 11): BindsNET's metadata asks for a newer
 # torch and torchvision, gymnasium, …; its network and encoding modules need only torch and numpy,
