@@ -1,4 +1,4 @@
-"""D435-like wrist camera rendered by pybullet (``simulation.md`` §1.5, §4.2, §5).
+"""D435-like wrist camera of the pybullet scene (``simulation.md`` §1.5, §4.2, §5).
 
 Colour sensor of ``realsense2_description``'s D435: HFOV 69.4°, 4:3 (VFOV 54.9°), 30 Hz,
 clip 0.1–100 m, Gaussian noise σ = 0.007 on a 0–1 scale. nrtool renders directly at 160×120 by
@@ -14,8 +14,9 @@ statistics.
 Renderers (``CameraConfig.renderer``):
 
 * ``raster`` (default) — TinyRenderer's image model drawn by nrtool's numba rasteriser
-  (:mod:`nrtool.sim.raster`): the same pixels as ``tiny`` (identical frames along whole trials
-  of every background, ``tests/unit/sim/test_raster.py``) at 6–10× less time per frame. It draws
+  (:mod:`nrtool.sim.raster`): the same pixels as ``tiny`` (frames identical along whole trials
+  of every background but for ≈ 2·10⁻⁶ of the pixels on triangle edges,
+  ``tests/unit/sim/test_raster.py``) at ≈ 8× less time per frame. It draws
   the scene's bodies (not the arm, which the wrist camera never sees) from a
   :class:`~nrtool.sim.raster.RasterScene` built after the scene.
 * ``tiny`` — pybullet's TinyRenderer itself, the reference every validated parameter set and
@@ -140,6 +141,9 @@ class WristCamera:
         self._flag = RENDERERS[self.renderer]
         if self.renderer == "raster" and raster is None:
             msg = "camera.renderer = raster needs the scene (WristCamera(..., raster=RasterScene))"
+            raise SimError(msg)
+        if self.renderer == "raster" and c.shadow:
+            msg = "camera.shadow = true needs camera.renderer = tiny (raster draws no shadows)"
             raise SimError(msg)
         self._raster = raster
         self._noise = rounded_noise_table(c.noise_std * 255.0) if c.noise_std > 0 else None

@@ -1,11 +1,11 @@
 """Renderer ``raster``: TinyRenderer's image model, rasterised by a numba kernel.
 
-Why: pybullet's TinyRenderer costs ≈ 90 % of a closed-loop trial (29 ms per 320×240 frame on
+Why: pybullet's TinyRenderer costs ≈ 85 % of a closed-loop trial (29 ms per 320×240 frame on
 the 2-core CI machine: ≈ 300 ns per covered pixel, spent in its per-pixel barycentric tests,
 4×4 matrix products and virtual shader calls), and pybullet's EGL renderer is no faster on a
 CPU-only machine (Mesa llvmpipe, ≈ 26 ms per frame, fixed overhead) and ignores the light
 settings the scenes were calibrated with (``reports/bench/NOTE.md``). This module draws the
-same images from the same pybullet scene about 10× faster, by reproducing TinyRenderer's
+same images from the same pybullet scene ≈ 8× faster, by reproducing TinyRenderer's
 semantics (bullet3 ``examples/TinyRenderer``, read for its behaviour; zlib licence) in a
 compiled loop with per-triangle set-up hoisted out of the pixel loop:
 
@@ -25,7 +25,7 @@ compiled loop with per-triangle set-up hoisted out of the pixel loop:
   channel ``int(k_a·c + s·(k_d·max(0, n·l) + k_s·max(0, r_z)²)·c·L)`` clamped to 255, with ``n``
   the normalised interpolated world normal, ``r`` the reflected light direction (TinyRenderer
   uses its world z component; its specular exponent is 2 without a specular map) and ``s`` = 1
-  (no shadow pass);
+  (no shadow pass: ``camera.shadow = true`` needs ``tiny``);
 * background white (255), image rows top-down (TinyRenderer's screen y points up).
 
 The kernel works in float64 where TinyRenderer uses float32, so pixels on triangle edges and

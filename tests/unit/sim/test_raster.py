@@ -89,6 +89,11 @@ def test_raster_needs_its_scene_and_rejects_unsupported_shapes(asset_dir):
         with pytest.raises(SimError, match=r"not supported|links"):
             RasterScene(world.cid, {})  # the arm's links: not drawn, must be skipped
         scene = raster_scene(world.cid, {}, skip_bodies=(arm.body,))
+        with pytest.raises(SimError, match="shadow"):
+            WristCamera(
+                world.cid, CameraConfig(shadow=True), built.lighting,
+                np.random.default_rng(0), "raster", scene,
+            )  # fmt: skip
         cam = WristCamera(
             world.cid, CameraConfig(noise_std=0.0), built.lighting,
             np.random.default_rng(0), "raster", scene,
