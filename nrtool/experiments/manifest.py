@@ -100,6 +100,11 @@ def renderer_label(params: str | None, overrides: Sequence[str] = ()) -> str:
     A trial whose EGL plugin fails falls back to TinyRenderer; its ``metrics.json``
     (``meta.renderer``) records the renderer that actually drew.
     """
+    return _renderer_label(params, tuple(overrides))
+
+
+@cache  # a recipe asks for every run's label; most runs share their set and overrides
+def _renderer_label(params: str | None, overrides: tuple[str, ...]) -> str:
     from nrtool.errors import ConfigError
     from nrtool.experiments.params import resolve_params
 
