@@ -573,10 +573,11 @@ class Gen3:
     def _limit_twist(self, twist: NDArray[np.float64], dt: float) -> NDArray[np.float64]:
         cfg = self.config
         lin, ang = twist[:3].copy(), twist[3:].copy()
-        n = float(np.linalg.norm(lin))
+        # math.sqrt(x @ x) is np.linalg.norm's own formula for a 1-D vector, without its overhead
+        n = math.sqrt(float(lin @ lin))
         if n > cfg.v_lin_max:
             lin *= cfg.v_lin_max / n
-        n = float(np.linalg.norm(ang))
+        n = math.sqrt(float(ang @ ang))
         if n > cfg.v_ang_max:
             ang *= cfg.v_ang_max / n
         for part, prev, amax in (
@@ -586,7 +587,7 @@ class Gen3:
             if amax is None:
                 continue
             d = part - prev
-            n = float(np.linalg.norm(d))
+            n = math.sqrt(float(d @ d))
             if n > amax * dt:
                 part[:] = prev + d * (amax * dt / n)
         return np.concatenate([lin, ang])
@@ -669,7 +670,7 @@ class Gen3:
             if ratio > 1.0:
                 qdot = self.qdot + d / ratio
         if cfg.drive == "kinematic" or cfg.control == "kortex_sim":
-            q_new = np.clip(self.q + qdot * dt, self.lower, self.upper)
+            q_new = np.minimum(np.maximum(self.q + qdot * dt, self.lower), self.upper)  # = clip
             qdot = (q_new - self.q) / dt
         self.qdot = qdot
         return qdot.copy()
@@ -677,7 +678,7 @@ class Gen3:
     def apply(self, dt_phys: float) -> None:
         """Advance the joints by one physics step with the current joint velocities."""
         if self.config.drive == "kinematic":
-            self.q = np.clip(self.q + self.qdot * dt_phys, self.lower, self.upper)
+            self.q = np.minimum(np.maximum(self.q + self.qdot * dt_phys, self.lower), self.upper)
             # one call for the seven joints (the same state as seven resetJointState calls)
             pb.resetJointStatesMultiDof(
                 self.body, self.joint_ids,
