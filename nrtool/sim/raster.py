@@ -264,6 +264,7 @@ class RasterScene:
         self.world_pos = np.zeros_like(self.local_pos)
         self.world_nrm = np.zeros_like(self.local_nrm)
         self._poses: dict[int, tuple[tuple[float, ...], tuple[float, ...]]] = {}
+        self._zbuf = np.empty((0, 0), np.float64)
 
     @staticmethod
     def _geometry(kind: int, dims: Sequence[float], fname: bytes | str) -> Geometry:
@@ -313,8 +314,10 @@ class RasterScene:
         ldir = np.asarray(direction, np.float64)
         norm = float(np.linalg.norm(ldir))
         ldir = ldir / norm if norm > 0 else ldir
-        out = np.empty((height, width, 3), np.uint8)
-        zbuf = np.empty((height, width), np.float64)
+        out = np.empty((height, width, 3), np.uint8)  # new each frame: frames are kept
+        if self._zbuf.shape != (height, width):  # scratch, reused frame after frame
+            self._zbuf = np.empty((height, width), np.float64)
+        zbuf = self._zbuf
         raster_kernel(
             self.world_pos, self.world_nrm, self.uv, self.rgba, self.tex,
             self.textures, self.tex_hw, p @ v, eye, ldir,

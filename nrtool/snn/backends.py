@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from nrtool.errors import SnnError
-from nrtool.snn.encode import SpikeTrains
+from nrtool.snn.encode import SpikeTrains, check_poisson_mode
 from nrtool.snn.functional import (
     LIFParams,
     LIFState,
@@ -392,9 +392,7 @@ class NumbaBackend:
         if images.shape[0] != batch:
             msg = f"input spikes have {images.shape[0]} streams, the state has {batch}"
             raise SnnError(msg)
-        if mode not in ("bindsnet", "bernoulli"):
-            msg = f"poisson mode must be 'bindsnet' or 'bernoulli', got {mode!r}"
-            raise ValueError(msg)
+        check_poisson_mode(mode)
         p = self.params
         if p.one_spike and choice_u is None:
             msg = "one_spike needs choice_u"

@@ -46,6 +46,7 @@ from nrtool.snn.config import PoissonMode
 __all__ = [
     "SaturationWarning",
     "SpikeTrains",
+    "check_poisson_mode",
     "draw_seed",
     "encode",
     "encode_images",
@@ -311,6 +312,13 @@ def _draw(
     return ptr, idx, n_active, rmax, bad
 
 
+def check_poisson_mode(mode: str) -> None:
+    """Raise ValueError unless ``mode`` is a :data:`~nrtool.snn.config.PoissonMode`."""
+    if mode not in ("bindsnet", "bernoulli"):
+        msg = f"poisson mode must be 'bindsnet' or 'bernoulli', got {mode!r}"
+        raise ValueError(msg)
+
+
 def encode(
     rates: NDArray[np.float32],
     n_steps: int,
@@ -339,9 +347,7 @@ def encode(
     if r.ndim != 4:
         msg = f"rates must be (C, H, W) or (B, C, H, W), got shape {r.shape}"
         raise ValueError(msg)
-    if mode not in ("bindsnet", "bernoulli"):
-        msg = f"poisson mode must be 'bindsnet' or 'bernoulli', got {mode!r}"  # type: ignore[unreachable]
-        raise ValueError(msg)
+    check_poisson_mode(mode)
     b = r.shape[0]
     flat = np.ascontiguousarray(r.reshape(b, -1))
     seed = draw_seed(rng)
@@ -398,9 +404,7 @@ def encode_images(
     if im.ndim != 3:
         msg = f"images must be (H, W) or (B, H, W), got shape {im.shape}"
         raise ValueError(msg)
-    if mode not in ("bindsnet", "bernoulli"):
-        msg = f"poisson mode must be 'bindsnet' or 'bernoulli', got {mode!r}"  # type: ignore[unreachable]
-        raise ValueError(msg)
+    check_poisson_mode(mode)
     b, h, w = (int(x) for x in im.shape)
     flat = np.ascontiguousarray(im.reshape(b, h * w))
     seed = draw_seed(rng)
