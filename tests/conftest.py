@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
+import sys
+import textwrap
 from pathlib import Path
 from typing import Any
 
@@ -176,3 +179,67 @@ def fill_disk() -> Any:
             f.write(b"\0" * max(0, free - leave_bytes))
 
     return fill
+
+
+# --- throw-away plugin distributions (entry points), for the registry tests -------------------
+
+
+def install_plugin(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    module: str,
+    source: str,
+    entry_points: dict[str, dict[str, str]],
+) -> Path:
+    """Write ``module`` (its ``source``) and a dist-info declaring ``entry_points``.
+
+    Args:
+        module: the plugin's top-level module name (``nrtool_fake_plugin``).
+        source: its Python source (dedented).
+        entry_points: group → {name: "module:attr"}.
+
+    Returns:
+        The folder put on ``sys.path``. Every nrtool registry forgets its entry points before
+        and after the test, so the plugin is found now and gone afterwards.
+    """
+    root = tmp_path / "site"
+    root.mkdir(exist_ok=True)
+    (root / f"{module}.py").write_text(textwrap.dedent(source))
+    dist = root / f"{module}-0.1.dist-info"
+    dist.mkdir(exist_ok=True)
+    (dist / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {module}\nVersion: 0.1\n")
+    lines = []
+    for group, items in entry_points.items():
+        lines.append(f"[{group}]")
+        lines.extend(f"{name} = {target}" for name, target in items.items())
+    (dist / "entry_points.txt").write_text("\n".join(lines) + "\n")
+    monkeypatch.syspath_prepend(str(root))
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")]))
+    importlib.invalidate_caches()
+    _forget_all()
+    monkeypatch.setattr(sys, "modules", dict(sys.modules))  # the plugin module is dropped after
+    return root
+
+
+def _forget_all() -> None:
+    """Make every nrtool registry rescan entry points on its next query."""
+    from nrtool.core.registry import Registry
+
+    for mod in list(sys.modules.values()):
+        name = getattr(mod, "__name__", "")
+        if not name.startswith("nrtool"):
+            continue
+        for value in list(vars(mod).values()):
+            if isinstance(value, Registry):
+                value.forget_entry_points()
+
+
+@pytest.fixture
+def plugin_installer(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):  # type: ignore[no-untyped-def]
+    """``plugin_installer(module, source, entry_points)`` → the plugin folder (see above)."""
+
+    def install(module: str, source: str, entry_points: dict[str, dict[str, str]]) -> Path:
+        return install_plugin(tmp_path, monkeypatch, module, source, entry_points)
+
+    yield install
+    _forget_all()

@@ -13,13 +13,17 @@ from __future__ import annotations
 import contextlib
 import os
 import re
-from collections.abc import Callable
+import shutil
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO
 
 from nrtool.errors import WriterError
 
 __all__ = [
+    "atomic_dir",
+    "atomic_path",
+    "fsync_path",
     "partial_name",
     "partial_owner",
     "pid_alive",
@@ -36,10 +40,100 @@ _PID_TMP_DASH = re.compile(r"^\..+\.tmp-(?P<pid>\d+)$")
 _NO_PID = re.compile(r"^\..+\.(?:tmp|partial)$")
 
 
-def partial_name(path: str | Path) -> Path:
-    """The temporary name of ``path`` for this process: ``.NAME.PID.partial`` beside it."""
+def partial_name(path: str | Path, *, keep_suffix: bool = False) -> Path:
+    """The temporary name of ``path`` for this process, beside it.
+
+    Args:
+        path: the final output path.
+        keep_suffix: end the name in ``path``'s suffix (``.STEM.PID.partial.EXT``) for writers
+            that choose the format by extension (OpenCV's ``VideoWriter``/``imwrite``,
+            matplotlib's ``savefig``); otherwise ``.NAME.PID.partial``.
+    """
     p = Path(path)
+    if keep_suffix and p.suffix:
+        return p.with_name(f".{p.stem}.{os.getpid()}.partial{p.suffix}")
     return p.with_name(f".{p.name}.{os.getpid()}.partial")
+
+
+def fsync_path(path: Path) -> None:
+    """Flush ``path`` (a file, or a folder's entries) to the disk; best effort on odd filesystems.
+
+    Renaming a file whose data are still only in the page cache can leave, after a power loss,
+    the final name pointing at an empty file; the fsync before the rename closes that window.
+    """
+    flags = os.O_RDONLY | (os.O_DIRECTORY if path.is_dir() else 0)
+    try:
+        fd = os.open(path, flags)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover - filesystems without fsync on folders
+        pass
+    finally:
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path, *, keep_suffix: bool = False) -> Iterator[Path]:
+    """A temporary path to write ``path`` through; fsynced and renamed on a clean exit.
+
+    For writers that want a file name rather than a file object (h5py, OpenCV, matplotlib,
+    ``np.savez``). On an exception the partial is removed and an existing ``path`` is left
+    untouched; an ``OSError`` becomes one line naming ``path``.
+
+    Args:
+        path: the final output path; its folder is created if needed.
+        keep_suffix: see :func:`partial_name`.
+
+    Yields:
+        The temporary path (absent until the writer creates it).
+
+    Raises:
+        WriterError: the file cannot be written or renamed.
+    """
+    dest = Path(path)
+    tmp = partial_name(dest, keep_suffix=keep_suffix)
+    try:
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        yield tmp
+        fsync_path(tmp)
+        tmp.replace(dest)
+    except OSError as err:
+        msg = f"{dest}: cannot write: {err.strerror or err}"
+        raise WriterError(msg) from err
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def atomic_dir(path: str | Path) -> Iterator[Path]:
+    """A temporary folder to fill; its files are moved into ``path`` on a clean exit.
+
+    ``path`` is created if needed; files in it that the writer does not produce are kept (a
+    folder a user made is never replaced wholesale). Each file is fsynced before its rename.
+
+    Yields:
+        The temporary folder ``.NAME.PID.partial`` beside ``path``.
+
+    Raises:
+        WriterError: the folder cannot be written.
+    """
+    dest = Path(path)
+    tmp = partial_name(dest)
+    try:
+        dest.mkdir(parents=True, exist_ok=True)
+        tmp.mkdir(exist_ok=True)
+        yield tmp
+        for q in sorted(tmp.iterdir()):
+            fsync_path(q)
+            q.replace(dest / q.name)
+        fsync_path(dest)
+    except OSError as err:
+        msg = f"{dest}: cannot write: {err.strerror or err}"
+        raise WriterError(msg) from err
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def partial_owner(name: str) -> int | None:
@@ -154,6 +248,8 @@ def write_atomic(path: str | Path, write: Callable[[IO[bytes]], object]) -> Path
         dest.parent.mkdir(parents=True, exist_ok=True)
         with tmp.open("wb") as fh:
             write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
         tmp.replace(dest)
     except OSError as err:
         msg = f"{dest}: cannot write: {err.strerror or err}"

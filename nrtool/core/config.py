@@ -22,6 +22,7 @@ __all__ = [
     "build_config",
     "load_toml",
     "parse_override",
+    "set_dotted",
 ]
 
 C = TypeVar("C", bound=BaseModel)
@@ -77,19 +78,24 @@ def parse_override(item: str) -> tuple[list[str], Any]:
     return key.split("."), _parse_value(value.strip())
 
 
+def set_dotted(tree: dict[str, Any], keys: list[str], value: Any) -> None:
+    """Set ``tree[k0][k1]…[kn] = value`` in place, creating (or replacing non-table) parents."""
+    node = tree
+    for k in keys[:-1]:
+        child = node.get(k)
+        if not isinstance(child, dict):
+            child = {}
+            node[k] = child
+        node = child
+    node[keys[-1]] = value
+
+
 def apply_overrides(base: Mapping[str, Any], overrides: Iterable[str]) -> dict[str, Any]:
     """Return a deep copy of ``base`` with dotted overrides applied (later ones win)."""
     out: dict[str, Any] = json.loads(json.dumps(base, default=str)) if base else {}
     for item in overrides:
         keys, value = parse_override(item)
-        node = out
-        for k in keys[:-1]:
-            child = node.get(k)
-            if not isinstance(child, dict):
-                child = {}
-                node[k] = child
-            node = child
-        node[keys[-1]] = value
+        set_dotted(out, keys, value)
     return out
 
 

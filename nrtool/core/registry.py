@@ -80,6 +80,18 @@ class Registry(Generic[T]):
                 self._lazy[key] = ep.value
                 self._origin[key] = f"entry point {ep.value}"
 
+    def forget_entry_points(self) -> None:
+        """Drop entry-point entries so the next query scans the installed distributions again.
+
+        For tests and long-lived sessions that install a plugin after the first query; built-in
+        entries are kept.
+        """
+        for key in [k for k, o in self._origin.items() if o.startswith("entry point ")]:
+            self._items.pop(key, None)
+            self._lazy.pop(key, None)
+            del self._origin[key]
+        self._eps_loaded = False
+
     def names(self) -> list[str]:
         """Return all registered names, sorted."""
         self._load_entry_points()
