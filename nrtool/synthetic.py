@@ -13,8 +13,6 @@ Regenerate the bundled clip with ``python -m nrtool.synthetic datasets/synthetic
 
 from __future__ import annotations
 
-import hashlib
-import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -22,7 +20,9 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from nrtool.core.atomic import atomic_path
 from nrtool.core.frames import FrameStream
+from nrtool.core.hashing import sha256_file
 from nrtool.core.seeding import make_rng
 from nrtool.errors import WriterError
 
@@ -149,29 +149,20 @@ def write_video(stream: FrameStream, path: str | Path, fps: float, fourcc: str =
     import cv2
 
     out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.stem}.{os.getpid()}.partial{out.suffix}")
     bgr = stream.to_bgr()
     h, w = bgr.frames.shape[1:3]
-    writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter.fourcc(*fourcc), float(fps), (w, h))
-    if not writer.isOpened():
-        msg = f"{out}: OpenCV cannot write {fourcc!r} video here"
-        raise WriterError(msg)
-    try:
-        for f in bgr.frames:
-            writer.write(np.ascontiguousarray(f))
-    finally:
-        writer.release()
-    tmp.replace(out)
+    # the partial keeps the suffix: OpenCV picks the container from the extension
+    with atomic_path(out, keep_suffix=True) as tmp:
+        writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter.fourcc(*fourcc), float(fps), (w, h))
+        if not writer.isOpened():
+            msg = f"{out}: OpenCV cannot write {fourcc!r} video here"
+            raise WriterError(msg)
+        try:
+            for f in bgr.frames:
+                writer.write(np.ascontiguousarray(f))
+        finally:
+            writer.release()
     return out
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with path.open("rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -183,7 +174,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         int(p["width"]), int(p["height"]), int(p["n_frames"]), p["fps"], seed=int(p["seed"])
     )
     path = write_video(stream, out_dir / "looming_box.mp4", p["fps"])
-    sys.stdout.write(f"{path}  {path.stat().st_size} bytes  sha256 {_sha256(path)}\n")
+    sys.stdout.write(f"{path}  {path.stat().st_size} bytes  sha256 {sha256_file(path)}\n")
     return 0
 
 

@@ -7,7 +7,7 @@ backend is asked for, and by :mod:`nrtool.snn.peer_bindsnet` (BindsNET as a peer
 ``nrtool bench snn``).
 """
 
-from nrtool.snn.backends import NumbaBackend, NumpyBackend, RunResult, make_backend
+from nrtool.snn.backends import BACKENDS, NumbaBackend, NumpyBackend, make_backend
 from nrtool.snn.config import PRESETS, LayerConfig, NeuronConfig, SnnConfig
 from nrtool.snn.encode import (
     SaturationWarning,
@@ -19,10 +19,13 @@ from nrtool.snn.encode import (
 from nrtool.snn.functional import LIFParams, LIFState, NetworkState, lif_params, lif_step
 from nrtool.snn.networks import NETWORKS, NetworkSpec, build_network, conv_out
 from nrtool.snn.runner import SnnRunner, preprocess, present
+from nrtool.snn.types import Backend, RunResult
 
 __all__ = [
+    "BACKENDS",
     "NETWORKS",
     "PRESETS",
+    "Backend",
     "LIFParams",
     "LIFState",
     "LayerConfig",

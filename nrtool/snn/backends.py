@@ -19,13 +19,15 @@ snn`` measured numba faster on the CPU at both B = 1 and B = 64, see its report)
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from nrtool.core.registry import Registry
 from nrtool.errors import SnnError
-from nrtool.snn.encode import SpikeTrains, check_poisson_mode
+from nrtool.snn import kernels
+from nrtool.snn.encode import SpikeTrains, check_draw, check_poisson_mode
 from nrtool.snn.functional import (
     LIFParams,
     LIFState,
@@ -35,8 +37,10 @@ from nrtool.snn.functional import (
     lif_step,
 )
 from nrtool.snn.networks import NetworkSpec
+from nrtool.snn.types import Backend, RunResult, check_trains, fanout
 
 __all__ = [
+    "BACKENDS",
     "Backend",
     "NumbaBackend",
     "NumbaState",
@@ -47,81 +51,12 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True, slots=True)
-class RunResult:
-    """Monitors of one presentation of B streams (numpy; the numba backend's are read-only).
-
-    Attributes:
-        rasters: bool (T, B, C, H, W) per non-input layer (the last is the output layer).
-        v: float32 (T, B, C, H, W) membrane potentials per non-input layer, or None.
-        counts: int64 (B, L + 1) spikes per layer, input first.
-        synops: int64 (B,) synaptic additions.
-    """
-
-    rasters: tuple[NDArray[np.bool_], ...]
-    v: tuple[NDArray[np.float32], ...] | None
-    counts: NDArray[np.int64]
-    synops: NDArray[np.int64]
-
-
-class Backend(Protocol):
-    """What the runner needs from a backend."""
-
-    name: str
-    spec: NetworkSpec
-
-    def init_state(self, batch: int) -> Any:
-        """Fresh state for ``batch`` streams."""
-
-    def reset_state(self, state: Any) -> Any:
-        """V → v_rest, refractory → 0, last spikes → 0; θ_a kept (spec §6.4)."""
-
-    def run(
-        self,
-        trains: SpikeTrains,
-        state: Any,
-        choice_u: NDArray[np.float64] | None = None,
-        *,
-        record_v: bool = False,
-    ) -> tuple[RunResult, Any]:
-        """Present the trains; return monitors and the new state."""
-
-    def to_network_state(self, state: Any) -> NetworkState:
-        """Convert the backend's state to the numpy interchange form."""
-
-
-def fanout(spec: NetworkSpec) -> list[NDArray[np.int64]]:
-    """Return, per connection, int64 (C_in, H_in, W_in): the synapses each source neuron drives.
-
-    A source spike costs this many additions (synaptic operations).
-    """
-    out = []
-    for ly in spec.layers:
-        ci, hi, wi = ly.in_shape
-        co, ho, wo = ly.out_shape
-        k, s = ly.kernel, ly.stride
-        cover = np.zeros((hi, wi), np.int64)
-        for i in range(ho):
-            for j in range(wo):
-                cover[s * i : s * i + k, s * j : s * j + k] += 1
-        out.append(np.broadcast_to(cover * co, (ci, hi, wi)).copy())
-    return out
-
-
-def _check_trains(spec: NetworkSpec, trains: SpikeTrains, batch: int) -> None:
-    if trains.shape != spec.input_shape:
-        msg = f"input spikes have shape {trains.shape}, the network expects {spec.input_shape}"
-        raise SnnError(msg)
-    if trains.batch != batch:
-        msg = f"input spikes have {trains.batch} streams, the state has {batch}"
-        raise SnnError(msg)
-
-
 # ---------------------------------------------------------------------------------- numpy
 class NumpyBackend:
     """Dense reference: per step a full cross-correlation and a dense LIF update."""
 
     name = "numpy"
+    cpu_only = True
 
     def __init__(self, spec: NetworkSpec, params: LIFParams) -> None:
         self.spec = spec
@@ -158,7 +93,7 @@ class NumpyBackend:
     ) -> tuple[RunResult, NetworkState]:
         """Present dense trains step by step (module docstring of ``functional``)."""
         batch = state.spikes[0].shape[0]
-        _check_trains(self.spec, trains, batch)
+        check_trains(self.spec, trains, batch)
         dense = trains.dense()
         n_l = len(self.spec.layers)
         rasters: list[list[NDArray[np.bool_]]] = [[] for _ in range(n_l)]
@@ -217,10 +152,9 @@ class NumbaBackend:
     """Event-driven CPU backend (numba kernel :func:`~nrtool.snn.kernels.run_event_driven`)."""
 
     name = "numba"
+    cpu_only = True
 
     def __init__(self, spec: NetworkSpec, params: LIFParams) -> None:
-        from nrtool.snn import kernels
-
         self._kernels = kernels
         self.spec = spec
         self.params = params
@@ -294,7 +228,7 @@ class NumbaBackend:
     ) -> tuple[RunResult, NumbaState]:
         """Present sparse trains; the input state is not modified."""
         batch = state.v.shape[0]
-        _check_trains(self.spec, trains, batch)
+        check_trains(self.spec, trains, batch)
         p = self.params
         if p.one_spike and choice_u is None:
             msg = "one_spike needs choice_u"
@@ -381,8 +315,6 @@ class NumbaBackend:
             ValueError: a bad mode, a missing ``choice_u`` or a rate that is not finite and
                 non-negative.
         """
-        from nrtool.snn.encode import _check_draw
-
         batch = state.v.shape[0]
         c, h, w = self.spec.input_shape
         if images.ndim != 3 or c != 1 or images.shape[1:] != (h, w):
@@ -406,30 +338,41 @@ class NumbaBackend:
             state.v, state.refrac, state.theta, state.spk, state.spk_n, u, record_v,
         )  # fmt: skip
         v, rf, th, spk, spk_n, raster, v_out, counts, synops, n_active, rmax, bad = out
-        _check_draw(rmax, bad, dt_ms)
+        check_draw(rmax, bad, dt_ms)
         res = self._result(raster, v_out, counts, synops, t_, batch, record_v)
         return res, NumbaState(v, rf, th, spk, spk_n), n_active
 
 
+#: SNN backends by name: classes ``cls(spec, params)`` (``cpu_only = True``) or
+#: ``cls(spec, params, device=...)``. Third parties add theirs through the ``nrtool.snn_backends``
+#: entry-point group; torch loads only when asked for.
+BACKENDS: Registry[Any] = Registry("snn backend", group="nrtool.snn_backends")
+BACKENDS.add("numba", NumbaBackend)
+BACKENDS.add("numpy", NumpyBackend)
+BACKENDS.register_lazy("torch", "nrtool.snn.torch_backend:TorchBackend")
+
+
 def make_backend(name: str, spec: NetworkSpec, params: LIFParams, device: str = "cpu") -> Backend:
-    """Build a backend by name (``auto``, ``numba``, ``torch``, ``numpy``).
+    """Build a backend by name (``auto`` or a :data:`BACKENDS` name: numba, torch, numpy …).
 
     Raises:
-        SnnError: unknown name, or numba/numpy asked to run on a non-CPU device.
+        SnnError: unknown name, or a CPU-only backend asked to run on another device.
     """
     dev = device.lower()
     if name == "auto":
         name = "numba" if dev == "cpu" else "torch"
-    if name in ("numba", "numpy") and dev != "cpu":
-        msg = f"snn.backend {name!r} runs on the CPU only; use backend torch for device {device!r}"
+    if name not in BACKENDS:
+        msg = f"snn.backend must be auto or one of {', '.join(BACKENDS.names())}, got {name!r}"
         raise SnnError(msg)
-    if name == "numba":
-        return NumbaBackend(spec, params)
-    if name == "numpy":
-        return NumpyBackend(spec, params)
-    if name == "torch":
-        from nrtool.snn.torch_backend import TorchBackend
-
-        return TorchBackend(spec, params, device=device)
-    msg = f"snn.backend must be auto, numba, torch or numpy, got {name!r}"
-    raise SnnError(msg)
+    cls = BACKENDS.get(name)
+    if getattr(cls, "cpu_only", False):
+        if dev != "cpu":
+            msg = (
+                f"snn.backend {name!r} runs on the CPU only; use backend torch for device "
+                f"{device!r}"
+            )
+            raise SnnError(msg)
+        backend: Backend = cls(spec, params)
+    else:
+        backend = cls(spec, params, device=device)
+    return backend

@@ -46,7 +46,9 @@ from nrtool.snn.config import PoissonMode
 __all__ = [
     "SaturationWarning",
     "SpikeTrains",
+    "check_draw",
     "check_poisson_mode",
+    "draw_poisson",
     "draw_seed",
     "encode",
     "encode_images",
@@ -142,7 +144,7 @@ def _interval_table(
 
 
 @numba.njit(cache=True)
-def _draw(
+def draw_poisson(
     seed: int,
     rates: NDArray[np.float32],
     images: NDArray[np.int8],
@@ -351,10 +353,10 @@ def encode(
     b = r.shape[0]
     flat = np.ascontiguousarray(r.reshape(b, -1))
     seed = draw_seed(rng)
-    ptr, idx, _, rmax, bad = _draw(
+    ptr, idx, _, rmax, bad = draw_poisson(
         seed, flat, _NO_IMAGES, 0.0, 0.0, int(n_steps), float(dt_ms), mode == "bernoulli"
     )
-    _check_draw(rmax, bad, dt_ms)
+    check_draw(rmax, bad, dt_ms)
     c, h, w = (int(x) for x in r.shape[1:])
     return SpikeTrains(ptr, idx, int(n_steps), b, (c, h, w))
 
@@ -408,7 +410,7 @@ def encode_images(
     b, h, w = (int(x) for x in im.shape)
     flat = np.ascontiguousarray(im.reshape(b, h * w))
     seed = draw_seed(rng)
-    ptr, idx, n_active, rmax, bad = _draw(
+    ptr, idx, n_active, rmax, bad = draw_poisson(
         seed,
         _NO_RATES,
         flat,
@@ -418,7 +420,7 @@ def encode_images(
         float(dt_ms),
         mode == "bernoulli",
     )
-    _check_draw(rmax, bad, dt_ms)
+    check_draw(rmax, bad, dt_ms)
     return SpikeTrains(ptr, idx, int(n_steps), b, (1, h, w)), n_active
 
 
@@ -431,7 +433,17 @@ _NO_RATES = np.zeros((0, 0), np.float32)
 _NO_IMAGES = np.zeros((0, 0), np.int8)
 
 
-def _check_draw(rmax: float, bad: bool, dt_ms: float) -> None:
+def check_draw(rmax: float, bad: bool, dt_ms: float) -> None:
+    """Turn a draw kernel's flags into errors and warnings (kernels cannot raise them).
+
+    Args:
+        rmax: the largest rate seen (Hz).
+        bad: a rate was NaN, infinite or negative.
+        dt_ms: the step (ms).
+
+    Raises:
+        ValueError: ``bad``.
+    """
     if bad:
         msg = "rates must be finite and non-negative"
         raise ValueError(msg)

@@ -33,7 +33,7 @@ import numpy as np
 from numba.cpython.unsafe.numbers import trailing_zeros
 from numpy.typing import NDArray
 
-from nrtool.snn.encode import _draw
+from nrtool.snn.encode import draw_poisson
 
 #: count trailing zeros (an LLVM intrinsic numba calls by this object; typed for mypy)
 _ctz = cast("Callable[[np.uint64], int]", trailing_zeros)
@@ -461,7 +461,7 @@ def present_images_event_driven(
         :func:`present_event_driven`'s nine arrays, then int64 (B,) the nonzero pixels per
         image, the largest rate used and whether a rate was invalid (the caller raises then).
     """
-    ptr, idx, n_active, rmax, bad = _draw(
+    ptr, idx, n_active, rmax, bad = draw_poisson(
         seed, np.zeros((0, 0), np.float32), images, r_on_hz, r_off_hz, n_steps, dt_ms, bernoulli
     )
     v2, r2, th2, spk2, spk_n2, raster, v_out, counts, synops = present_event_driven(

@@ -25,10 +25,11 @@ from numpy.typing import NDArray
 from torch import nn
 from torch.nn import functional as F  # noqa: N812
 
-from nrtool.snn.backends import RunResult, fanout
+from nrtool.errors import SnnError
 from nrtool.snn.encode import SpikeTrains
 from nrtool.snn.functional import LIFParams, LIFState, NetworkState
 from nrtool.snn.networks import NetworkSpec
+from nrtool.snn.types import RunResult, check_trains, fanout
 
 __all__ = ["CSNNModule", "SurrogateSpike", "TorchBackend", "TorchState"]
 
@@ -109,8 +110,6 @@ class TorchBackend:
         surrogate: bool = False,
         requires_grad: bool = False,
     ) -> None:
-        from nrtool.errors import SnnError
-
         self.spec = spec
         self.params = params
         try:
@@ -251,10 +250,8 @@ class TorchBackend:
         record_v: bool = False,
     ) -> tuple[RunResult, TorchState]:
         """Present the trains (numpy in, numpy monitors out)."""
-        from nrtool.snn.backends import _check_trains
-
         batch = int(state.v[0].shape[0])
-        _check_trains(self.spec, trains, batch)
+        check_trains(self.spec, trains, batch)
         dense = torch.tensor(trains.dense(), device=self.device)
         u = None if choice_u is None else torch.tensor(np.asarray(choice_u), device=self.device)
         with torch.no_grad():
