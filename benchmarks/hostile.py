@@ -213,7 +213,7 @@ def build_seeds(root: Path, with_real: bool) -> list[Seed]:
     from nrtool.core.geometry import SensorGeometry
     from nrtool.io.aedat import Aedat4Writer, write_aedat2
     from nrtool.io.hdf5 import Hdf5EventWriter
-    from nrtool.io.mcap import McapEventWriter
+    from nrtool.io.ros.mcap_writer import McapEventWriter
 
     d = root / "seeds"
     d.mkdir(parents=True)

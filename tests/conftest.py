@@ -217,7 +217,9 @@ def install_plugin(
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")]))
     importlib.invalidate_caches()
     _forget_all()
-    monkeypatch.setattr(sys, "modules", dict(sys.modules))  # the plugin module is dropped after
+    # the plugin module is dropped after the test (never swap sys.modules itself: the import
+    # system keeps its own reference, and a lazy import of a big package would then half-load)
+    monkeypatch.delitem(sys.modules, module, raising=False)
     return root
 
 

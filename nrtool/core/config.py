@@ -20,6 +20,7 @@ __all__ = [
     "StageConfig",
     "apply_overrides",
     "build_config",
+    "format_validation_error",
     "load_toml",
     "parse_override",
     "set_dotted",
@@ -99,7 +100,13 @@ def apply_overrides(base: Mapping[str, Any], overrides: Iterable[str]) -> dict[s
     return out
 
 
-def _format_validation(err: ValidationError, where: str) -> str:
+def format_validation_error(err: ValidationError, where: str = "") -> str:
+    """One line naming every bad key of a pydantic error (``where.key: unknown key; …``).
+
+    Args:
+        err: the validation error.
+        where: a dotted prefix for the keys (a config table's name), or "".
+    """
     parts = []
     for e in err.errors():
         loc = ".".join(str(x) for x in e["loc"]) or "(root)"
@@ -133,4 +140,4 @@ def build_config(
     try:
         return model.model_validate(merged)
     except ValidationError as err:
-        raise ConfigError(_format_validation(err, where)) from None
+        raise ConfigError(format_validation_error(err, where)) from None

@@ -17,9 +17,28 @@ from numpy.typing import NDArray
 from nrtool.core._arrays import readonly
 from nrtool.core.geometry import SensorGeometry
 
-__all__ = ["ColorOrder", "EventImageStack", "FrameStream"]
+__all__ = ["ColorOrder", "EventImageStack", "FrameStream", "as_uint8_image"]
 
 ColorOrder = Literal["bgr", "rgb", "gray"]
+
+
+def as_uint8_image(img: NDArray[Any]) -> NDArray[np.uint8]:
+    """A decoded image as contiguous uint8 gray (h, w) or BGR (h, w, 3).
+
+    16-bit images keep their high byte (cameras store 10–12 bit data left-aligned), an alpha
+    channel is dropped and a single channel squeezed, so every reader hands the pipeline the
+    same two layouts.
+
+    Args:
+        img: (h, w), (h, w, 1), (h, w, 3) or (h, w, 4), uint8 or uint16.
+    """
+    if img.dtype == np.uint16:
+        img = np.right_shift(img, 8).astype(np.uint8)
+    if img.ndim == 3 and img.shape[2] == 4:
+        img = img[..., :3]
+    if img.ndim == 3 and img.shape[2] == 1:
+        img = img[..., 0]
+    return np.ascontiguousarray(img, dtype=np.uint8)
 
 
 def _check_times(t: NDArray[Any], n: int, owner: str) -> NDArray[np.int64]:

@@ -33,8 +33,8 @@ __all__ = [
 ]
 
 READERS: Registry[Callable[[Path], Recording]] = Registry("reader", group="nrtool.readers")
-READERS.register_lazy("hdf5", "nrtool.io.hdf5:open_hdf5")
-READERS.register_lazy("hdf5-sequence", "nrtool.io.hdf5_layouts:MvsecSequenceRecording")
+READERS.register_lazy("hdf5", "nrtool.io.hdf5.reader:open_hdf5")
+READERS.register_lazy("hdf5-sequence", "nrtool.io.hdf5.sequence:MvsecSequenceRecording")
 READERS.register_lazy("video", "nrtool.io.video:VideoRecording")
 READERS.register_lazy("image-folder", "nrtool.io.video:ImageFolderRecording")
 READERS.register_lazy("aedat2", "nrtool.io.aedat:Aedat2Recording")
@@ -42,11 +42,11 @@ READERS.register_lazy("aedat3", "nrtool.io.aedat:Aedat3Recording")
 READERS.register_lazy("aedat4", "nrtool.io.aedat:Aedat4Recording")
 READERS.register_lazy("aedat4-dv", "nrtool.io.aedat:Aedat4DvRecording")
 READERS.register_lazy("ecd", "nrtool.io.ecd:EcdRecording")
-READERS.register_lazy("rosbag1", "nrtool.io.rosbag:open_rosbag")
-READERS.register_lazy("rosbag2", "nrtool.io.rosbag:open_rosbag")
-READERS.register_lazy("mcap", "nrtool.io.mcap:McapRecording")
-READERS.register_lazy("prophesee-raw", "nrtool.io.prophesee:PropheseeRawRecording")
-READERS.register_lazy("prophesee-dat", "nrtool.io.prophesee:PropheseeDatRecording")
+READERS.register_lazy("rosbag1", "nrtool.io.ros.rosbag:open_rosbag1")
+READERS.register_lazy("rosbag2", "nrtool.io.ros.rosbag:open_rosbag2")
+READERS.register_lazy("mcap", "nrtool.io.ros.mcap:McapRecording")
+READERS.register_lazy("prophesee-raw", "nrtool.io.prophesee.raw:PropheseeRawRecording")
+READERS.register_lazy("prophesee-dat", "nrtool.io.prophesee.dat:PropheseeDatRecording")
 
 
 if not TYPE_CHECKING:  # mypy sees the imports above, not a catch-all __getattr__

@@ -18,7 +18,7 @@ behind ``nrtool inspect``.
 from __future__ import annotations
 
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -29,7 +29,17 @@ from nrtool.core.events import EventArray
 from nrtool.core.frames import ColorOrder, FrameStream
 from nrtool.core.geometry import SensorGeometry
 
-__all__ = ["EventChunker", "FrameBatcher", "ReaderWarning", "StreamStats", "warn_reader"]
+__all__ = [
+    "EventChunker",
+    "EventPiece",
+    "FrameBatcher",
+    "ReaderWarning",
+    "StreamStats",
+    "warn_reader",
+]
+
+#: One decoded piece of events: (x, y, t µs int64, p) columns of equal length.
+EventPiece = tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any]]
 
 
 class ReaderWarning(UserWarning):
@@ -280,6 +290,18 @@ class EventChunker:
         if len(t):
             self._last_t = int(t[-1])
         return out
+
+    def feed(self, pieces: Iterable[EventPiece]) -> Iterator[EventArray]:
+        """:meth:`push` each ``(x, y, t, p)`` piece until one passes ``stop_us``, then finish.
+
+        The whole read loop of a reader whose decoder yields pieces; ``pieces`` is not consumed
+        past the window's end (a generator stops decoding there).
+        """
+        for x, y, t, p in pieces:
+            yield from self.push(x, y, t, p)
+            if self.past_stop:
+                break
+        yield from self.finish()
 
     def finish(self) -> Iterator[EventArray]:
         """Yield the remaining events and emit the repair warnings, once each."""

@@ -18,7 +18,7 @@ from typing import Any, Literal, Self
 
 import numpy as np
 
-from nrtool.core.atomic import partial_name, remove_stale_partials_of
+from nrtool.core.atomic import fsync_path, partial_name, remove_stale_partials_of
 from nrtool.core.events import EventArray
 from nrtool.core.frames import FrameStream
 from nrtool.core.geometry import SensorGeometry
@@ -332,6 +332,7 @@ class EventWriter(ABC):
         try:
             self._finish()
             self._is_open = False
+            fsync_path(self._tmp)  # data on disk before the name points at it
             self._tmp.replace(self.path)
         except OSError as err:
             raise self._fail(err, "the file") from err

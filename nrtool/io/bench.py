@@ -10,7 +10,7 @@ row          nrtool                                               reference (sam
 aedat4       :class:`~nrtool.io.aedat.Aedat4Recording`            dv-processing
                                                                   ``getNextEventBatch`` +
                                                                   conversion to ``EventArray``
-rosbag1      :func:`~nrtool.io.rosbag.open_rosbag` (numpy views)  rosbags ``deserialize_ros1`` per
+rosbag1      :func:`~nrtool.io.ros.open_rosbag` (numpy views)  rosbags ``deserialize_ros1`` per
                                                                   message + building the arrays
 rosbag2      same, sqlite3 storage, CDR                           rosbags ``deserialize_cdr`` per
                                                                   message + building the arrays
@@ -201,7 +201,7 @@ def _write_bags(tmp: Path, ev: EventArray) -> tuple[Path, Path]:
     from rosbags.rosbag1 import Writer as Writer1
     from rosbags.rosbag2 import Writer as Writer2
 
-    from nrtool.io.mcap import serialize_event_array_cdr
+    from nrtool.io.ros.events import serialize_event_array_cdr
 
     b1 = tmp / "bench.bag"
     with Writer1(b1) as w:
@@ -237,7 +237,7 @@ def _generic_read(path: Path) -> int:
 
 
 def _bench_bags(tmp: Path, n: int, repeats: int) -> list[dict[str, Any]]:
-    from nrtool.io.rosbag import open_rosbag
+    from nrtool.io.ros.rosbag import open_rosbag
 
     ev = _events(n)
     b1, b2 = _write_bags(tmp, ev)
@@ -377,7 +377,7 @@ def encode_evt3(x: Any, y: Any, t: Any, p: Any) -> bytes:
 
 
 def _bench_prophesee(tmp: Path, n: int, repeats: int) -> list[dict[str, Any]]:
-    from nrtool.io.prophesee import PropheseeRawRecording
+    from nrtool.io.prophesee.raw import PropheseeRawRecording
 
     try:  # untyped, and optional outside the dev extra: imported as a module object
         Wizard: Any = importlib.import_module("expelliarmus").Wizard

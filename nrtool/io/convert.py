@@ -7,8 +7,9 @@ bounded by the chunk size. :func:`convert` streams any readable recording into n
 ``sensor_msgs/Image``), chunk by chunk, through writers that write to a temporary name and
 rename when complete.
 
-Time windows of :func:`convert` are given in **seconds relative to the recording start** (the
-earliest first timestamp of the converted streams) and become ``[start, stop)`` in µs.
+Time windows of :func:`convert` are given in **seconds from the recording's first timestamp**
+(:func:`recording_start_us`: the earliest first timestamp of its event and frame streams, converted
+or not) and become ``[start, stop)`` in µs.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from nrtool.errors import ReaderError, WriterError
 from nrtool.io._chunks import StreamStats
 from nrtool.io.base import Recording, StreamInfo
 
-__all__ = ["OUTPUT_SUFFIXES", "ConvertResult", "convert", "summarize"]
+__all__ = ["OUTPUT_SUFFIXES", "ConvertResult", "convert", "recording_start_us", "summarize"]
 
 OUTPUT_SUFFIXES = {".h5": "hdf5", ".hdf5": "hdf5", ".aedat4": "aedat4", ".mcap": "mcap"}
 
@@ -107,22 +108,30 @@ def _pick(rec: Recording, stream: str | None) -> tuple[StreamInfo | None, Stream
     return (ev[0] if ev else None), (fr[0] if fr else None)
 
 
-def _start_of(rec: Recording, ev: StreamInfo | None, fr: StreamInfo | None) -> int | None:
-    starts = []
-    if ev is not None:
-        if ev.t_start_us is not None:
-            starts.append(ev.t_start_us)
-        else:
-            first = next(rec.events(ev.name, chunk_size=1), None)
-            if first is not None and len(first):
-                starts.append(int(first.t[0]))
-    if fr is not None:
-        if fr.t_start_us is not None:
-            starts.append(fr.t_start_us)
-        else:
-            first_f = next(rec.frames(fr.name, chunk_size=1), None)
-            if first_f is not None and len(first_f):
-                starts.append(int(first_f.t[0]))
+def _first_t(rec: Recording, s: StreamInfo) -> int | None:
+    """First timestamp of a stream (µs): from its metadata, else from its first chunk."""
+    if s.t_start_us is not None:
+        return s.t_start_us
+    if s.kind == "events":
+        ev = next(rec.events(s.name, chunk_size=1), None)
+        return int(ev.t[0]) if ev is not None and len(ev) else None
+    fr = next(rec.frames(s.name, chunk_size=1), None)
+    return int(fr.t[0]) if fr is not None and len(fr) else None
+
+
+def recording_start_us(rec: Recording) -> int | None:
+    """The recording's first timestamp (µs), the origin of every ``--start``/``--stop``.
+
+    It is the earliest first timestamp of the event and frame streams; None when they are empty.
+    Streams of other kinds (IMU, poses, triggers) do not move it: a window selects events and
+    frames. The origin does not depend on which streams a command reads, so one ``--start``
+    selects the same instants in ``convert --stream``, ``convert --no-frames`` and ``emulate``.
+    """
+    starts = [
+        t
+        for s in rec.streams
+        if s.kind in ("events", "frames") and (t := _first_t(rec, s)) is not None
+    ]
     return min(starts) if starts else None
 
 
@@ -136,6 +145,7 @@ def convert(
     frames: bool = True,
     on_events: Callable[[int], Any] | None = None,
     compression: str | None = None,
+    format: str | None = None,
 ) -> ConvertResult:
     """Convert a recording into nrtool HDF5, AEDAT 4 or MCAP, streamed chunk by chunk.
 
@@ -144,17 +154,20 @@ def convert(
         dst: output file; the suffix picks the format (``.h5``/``.hdf5``, ``.aedat4``,
             ``.mcap``).
         stream: the event (or frame) stream/topic to convert; default: the first of each kind.
-        start_s: window start, seconds relative to the recording start.
-        stop_s: window stop (exclusive), seconds relative to the recording start.
+        start_s: window start, seconds from the recording's first timestamp
+            (:func:`recording_start_us`).
+        stop_s: window stop (exclusive), seconds from the recording's first timestamp.
         frames: also convert the frame stream when the input has one.
         on_events: called with the number of events of every chunk written (progress).
         compression: HDF5 outputs only: ``"blosc-lz4"`` (None: the default), ``"gzip"``,
             ``"lzf"`` or ``"none"``; gzip files open in any HDF5 tool without plugins. AEDAT 4
             and MCAP outputs keep their own compression (the value is checked, then unused).
+        format: a reader name of :data:`nrtool.io.READERS` (``--format``); None detects it.
 
     Raises:
         WriterError: unknown output suffix or an output that cannot be written.
         ReaderError: unreadable input, unknown stream, empty window.
+        UnknownPluginError: ``format`` is not a reader name.
     """
     from nrtool.io import open_recording
 
@@ -177,7 +190,7 @@ def convert(
     if start_s is not None and stop_s is not None and stop_s <= start_s:
         msg = f"--stop ({stop_s} s) must be after --start ({start_s} s)"
         raise WriterError(msg)
-    with open_recording(src) as rec:
+    with open_recording(src, format=format) as rec:
         ev_info, fr_info = _pick(rec, stream)
         if not frames:
             fr_info = None
@@ -186,7 +199,7 @@ def convert(
             raise ReaderError(msg)
         start_us = stop_us = None
         if start_s is not None or stop_s is not None:
-            t0 = _start_of(rec, ev_info, fr_info)
+            t0 = recording_start_us(rec)
             if t0 is None:
                 msg = f"{rec.path}: the streams are empty, no window to cut"
                 raise ReaderError(msg)
@@ -249,6 +262,6 @@ def _writer(
         if ev_info is not None:
             camera = str(ev_info.extra.get("source") or ev_info.extra.get("camera") or camera)
         return Aedat4Writer(out, sensor, frame_size=frame_size, camera_name=camera)
-    from nrtool.io.mcap import McapEventWriter
+    from nrtool.io.ros.mcap_writer import McapEventWriter
 
     return McapEventWriter(out, sensor)

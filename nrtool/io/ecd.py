@@ -26,13 +26,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from nrtool.core.events import EventArray
-from nrtool.core.frames import ColorOrder, FrameStream
+from nrtool.core.frames import ColorOrder, FrameStream, as_uint8_image
 from nrtool.core.geometry import SensorGeometry
 from nrtool.core.units import s_to_us
 from nrtool.errors import ReaderError
 from nrtool.io._chunks import EventChunker, warn_reader
 from nrtool.io.base import Recording, StreamInfo, window_slice
-from nrtool.io.detect import ecd_events_file
+from nrtool.io.sniff import ecd_events_file, sniff_ecd, with_sniff
 
 __all__ = ["DAVIS240", "EcdRecording", "read_ecd_events_block"]
 
@@ -152,6 +152,7 @@ def _blocks(
         )
 
 
+@with_sniff(sniff_ecd)
 class EcdRecording(Recording):
     """An Event Camera Dataset folder (or one of its ``events*.txt`` / ``images.txt`` files).
 
@@ -223,11 +224,7 @@ class EcdRecording(Recording):
         if img is None:
             msg = f"{path}: missing or unreadable image (listed in {self.images_file})"
             raise ReaderError(msg)
-        if img.dtype == np.uint16:
-            img = np.right_shift(img, 8).astype(np.uint8)
-        if img.ndim == 3 and img.shape[2] == 4:
-            img = img[..., :3]
-        return np.ascontiguousarray(img, dtype=np.uint8)
+        return as_uint8_image(img)
 
     # ------------------------------------------------------------------ metadata
     @property
@@ -333,11 +330,7 @@ class EcdRecording(Recording):
         if self.events_file is None:  # pragma: no cover - streams has no events entry then
             return
         ch = EventChunker(self.sensor, chunk_size, start_us, stop_us, str(self.events_file))
-        for t, x, y, p in read_ecd_events_block(self.events_file):
-            yield from ch.push(x, y, t, p)
-            if ch.past_stop:
-                break
-        yield from ch.finish()
+        yield from ch.feed((x, y, t, p) for t, x, y, p in read_ecd_events_block(self.events_file))
 
     def _iter_frames(
         self, info: StreamInfo, start_us: int | None, stop_us: int | None, chunk_size: int

@@ -44,7 +44,7 @@ from nrtool.core.frames import FrameStream
 from nrtool.core.geometry import SensorGeometry
 from nrtool.errors import ReaderError, WriterError
 from nrtool.io.base import Recording, StreamInfo, window_slice
-from nrtool.io.detect import esim_images_dir
+from nrtool.io.sniff import esim_images_dir, sniff_image_folder, sniff_video, with_sniff
 
 __all__ = [
     "IMAGE_SUFFIXES",
@@ -71,6 +71,7 @@ def natural_key(name: str) -> list[int | str]:
     return [int(tok) if tok.isdigit() else tok.lower() for tok in re.split(r"(\d+)", name)]
 
 
+@with_sniff(sniff_video)
 class VideoRecording(Recording):
     """A video file read with OpenCV.
 
@@ -236,6 +237,7 @@ def read_timestamps_file(path: Path) -> tuple[list[float], list[str] | None]:
     return times, (paths or None)
 
 
+@with_sniff(sniff_image_folder)
 class ImageFolderRecording(Recording):
     """A folder of image files as one frame stream.
 

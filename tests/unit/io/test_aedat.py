@@ -514,7 +514,7 @@ def test_aedat4_corrupt_packet_stops_with_warning(tmp_path, rng):
         w.write_events(ev)
     data = bytearray(path.read_bytes())
     with Aedat4Recording(path) as rec:
-        second = rec._packets()[1].offset
+        second = rec.file.packets()[1].offset
     data[second + 20 : second + 60] = b"\xff" * 40
     bad = tmp_path / "bad.aedat4"
     bad.write_bytes(bytes(data))

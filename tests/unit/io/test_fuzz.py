@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 
 from nrtool.errors import ReaderError
 from nrtool.io import ReaderWarning, open_recording
-from nrtool.io.messages import (
+from nrtool.io.ros import (
     decode_compressed_image,
     decode_event_array,
     decode_evt3,

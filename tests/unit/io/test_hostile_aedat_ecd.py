@@ -27,10 +27,10 @@ from nrtool.io.aedat import (
     Aedat2Recording,
     Aedat4Recording,
     Aedat4Writer,
-    _CorruptError,
-    _decompress,
     write_aedat2,
 )
+from nrtool.io.aedat.compression import decompress
+from nrtool.io.aedat.flatbuffers import CorruptError
 from nrtool.io.ecd import EcdRecording
 
 D346 = SensorGeometry(346, 260)
@@ -49,14 +49,19 @@ def _events(rng, sensor, n, t0=T0, span=1_000_000):
     )
 
 
+def _write_a4(path: Path, ev: EventArray, compression: str = "lz4") -> tuple[int, int]:
+    """Write ``ev`` as AEDAT 4; return (first packet offset, FileDataTable offset)."""
+    with Aedat4Writer(path, D346, compression=compression) as w:  # type: ignore[arg-type]
+        w.write_events(ev)
+    with Aedat4Recording(path) as rec:
+        return rec.file.data_start, rec.data_table_position
+
+
 def _seed(tmp_path: Path, rng, compression: str, n: int = 200) -> tuple[bytes, bytes, EventArray]:
     """(IOHeader part with no data table, the valid event packets, their events)."""
     ev = _events(rng, D346, n)
     seed = tmp_path / f"seed-{compression}.aedat4"
-    with Aedat4Writer(seed, D346, compression=compression) as w:  # type: ignore[arg-type]
-        w.write_events(ev)
-    with Aedat4Recording(seed) as rec:
-        start, table = rec._data_start, rec.data_table_position
+    start, table = _write_a4(seed, ev, compression)
     data = seed.read_bytes()
     head = bytearray(data[:start])
     head[46:54] = struct.pack("<q", -1)  # dataTablePosition (Aedat4Writer patches it at 46)
@@ -154,24 +159,20 @@ def test_aedat4_table_cap_follows_the_element_count(tmp_path, rng):
     # a packet the FileDataTable lists with 200 events may not inflate to 100 MB
     ev = _events(rng, D346, 200)
     path = tmp_path / "t.aedat4"
-    with Aedat4Writer(path, D346, compression="zstd") as w:
-        w.write_events(ev)
+    _write_a4(path, ev, "zstd")
     with Aedat4Recording(path) as rec:
-        pk = rec._packets()[0]
-        cap = rec._cap(pk)
+        pk = rec.file.packets()[0]
+        cap = rec.file.cap(pk)
         assert 200 * 16 < cap < 1 << 20
-        assert rec._decode(pk) is not None  # the real packet fits its cap
-    with pytest.raises(_CorruptError, match="inflates to more than"):
-        _decompress(_zstd_rle_bomb(100 << 20), 3, cap=cap)
+        assert rec.file.decode(pk) is not None  # the real packet fits its cap
+    with pytest.raises(CorruptError, match="inflates to more than"):
+        decompress(_zstd_rle_bomb(100 << 20), 3, cap=cap)
 
 
 def test_aedat4_data_table_bomb_falls_back_to_a_scan(tmp_path, rng):
     ev = _events(rng, D346, 300)
     path = tmp_path / "z.aedat4"
-    with Aedat4Writer(path, D346, compression="zstd") as w:
-        w.write_events(ev)
-    with Aedat4Recording(path) as rec:
-        table = rec.data_table_position
+    _, table = _write_a4(path, ev, "zstd")
     bad = tmp_path / "tbomb.aedat4"
     bad.write_bytes(path.read_bytes()[:table] + _zstd_rle_bomb(1 << 30))  # 1 GiB "table"
     t = time.perf_counter()
@@ -187,10 +188,7 @@ def test_aedat4_data_table_bomb_falls_back_to_a_scan(tmp_path, rng):
 def test_aedat4_table_with_implausible_count_is_not_trusted(tmp_path, rng):
     ev = _events(rng, D346, 300)
     path = tmp_path / "plain.aedat4"
-    with Aedat4Writer(path, D346, compression="none") as w:
-        w.write_events(ev)
-    with Aedat4Recording(path) as rec:
-        table = rec.data_table_position
+    _, table = _write_a4(path, ev, "none")
     data = bytearray(path.read_bytes())
     k = data.index(struct.pack("<q", 300), table)  # numElements of the one table entry
     data[k : k + 8] = struct.pack("<q", 10**12)  # 10^12 events in a 5 kB packet
@@ -286,13 +284,9 @@ def test_aedat4_backward_steps_warn_with_the_count(tmp_path, rng):
     a = EventArray.from_arrays(ev.x[:500], ev.y[:500], t[:500], ev.p[:500], D346)
     b = EventArray.from_arrays(ev.x[500:], ev.y[500:], t[500:], ev.p[500:], D346)
     p1, p2 = tmp_path / "p1.aedat4", tmp_path / "p2.aedat4"
-    for p, part in ((p1, a), (p2, b)):
-        with Aedat4Writer(p, D346, compression="none") as w:
-            w.write_events(part)
+    s1, e1 = _write_a4(p1, a, "none")
+    s2, e2 = _write_a4(p2, b, "none")
     head, pk1, _ = _seed(tmp_path, rng, "none")
-    with Aedat4Recording(p1) as r1, Aedat4Recording(p2) as r2:
-        s1, s2 = r1._data_start, r2._data_start
-        e1, e2 = r1.data_table_position, r2.data_table_position
     body = p1.read_bytes()[s1:e1] + p2.read_bytes()[s2:e2]
     path = tmp_path / "back.aedat4"
     path.write_bytes(head + body)

@@ -21,7 +21,7 @@ from nrtool.errors import ReaderError
 from nrtool.io import open_recording
 from nrtool.io._chunks import EventChunker, ReaderWarning
 from nrtool.io.hdf5 import read_events_h5, write_events_h5
-from nrtool.io.hdf5_layouts import MAX_COMPRESSION_RATIO
+from nrtool.io.hdf5.checks import MAX_COMPRESSION_RATIO
 
 SENSOR = SensorGeometry(64, 48)
 N = 2000

@@ -18,7 +18,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from nrtool.errors import ReaderError
 from nrtool.io import ReaderWarning, open_recording
 from nrtool.io.convert import summarize
-from nrtool.io.messages import MessageRecording
+from nrtool.io.ros.recording import MessageRecording
 
 T0 = 1_600_000_000_000_000_000  # ns
 LAG = 7_000_000  # ns: receive time is 7 ms after the stamp, so the two are told apart

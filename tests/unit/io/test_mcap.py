@@ -15,17 +15,10 @@ from nrtool.core.frames import FrameStream
 from nrtool.core.geometry import SensorGeometry
 from nrtool.errors import ReaderError
 from nrtool.io import ReaderWarning, open_recording
-from nrtool.io.mcap import DVS_EVENT_ARRAY_MSG, McapEventWriter
+from nrtool.io.ros.mcap import McapRecording
+from nrtool.io.ros.mcap_writer import DVS_EVENT_ARRAY_MSG, IMAGE_MSG, McapEventWriter
 
 S = SensorGeometry(346, 260)
-IMAGE_MSG = (
-    "std_msgs/Header header\nuint32 height\nuint32 width\nstring encoding\nuint8 is_bigendian\n"
-    "uint32 step\nuint8[] data\n"
-    "================================================================================\n"
-    "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n"
-    "================================================================================\n"
-    "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"
-)
 
 
 def _ev(rng, n, t0=1_600_000_000_000_000):
@@ -190,15 +183,25 @@ def test_our_writer_is_read_by_rosbags_and_mcap_ros2(tmp_path, rng):
         assert np.array_equal(rec.read_frames().frames, fr.frames)
 
 
-def test_non_ros_channels_are_other(tmp_path):
-    path = tmp_path / "j.mcap"
+def _json_mcap(path, times, claim=None):
+    """An MCAP file of JSON messages on ``/json`` at log ``times``; ``claim``: a forged count."""
     with path.open("wb") as fh:
         w = Writer(fh)
         w.start(profile="")
         sid = w.register_schema("Thing", "jsonschema", b"{}")
         cid = w.register_channel("/json", "json", sid)
-        w.add_message(cid, log_time=1, data=b"{}", publish_time=1)
+        for t in times:
+            w.add_message(cid, log_time=t, data=b"{}", publish_time=t)
+        if claim is not None:
+            stats = w._Writer__statistics  # the writer's own statistics record, before writing
+            stats.channel_message_counts[cid] = claim
+            stats.message_count = claim
         w.finish()
+
+
+def test_non_ros_channels_are_other(tmp_path):
+    path = tmp_path / "j.mcap"
+    _json_mcap(path, [1])
     with open_recording(path) as rec:
         assert [(s.name, s.kind, s.count) for s in rec.streams] == [("/json", "other", 1)]
 
@@ -208,7 +211,6 @@ def test_not_mcap(tmp_path):
     p.write_bytes(b"\x89MCAP0\r\n")
     with open_recording(p) as rec, pytest.warns(ReaderWarning):
         assert rec.streams == []
-    from nrtool.io.mcap import McapRecording
 
     q = tmp_path / "y.mcap"
     q.write_bytes(b"nope")
@@ -219,17 +221,7 @@ def test_not_mcap(tmp_path):
 def test_implausible_summary_counts_are_recounted(tmp_path):
     # a crafted summary claims 10**12 messages in a file of a few hundred bytes (issue 9 §4)
     path = tmp_path / "lie.mcap"
-    with path.open("wb") as fh:
-        w = Writer(fh)
-        w.start(profile="")
-        sid = w.register_schema("Thing", "jsonschema", b"{}")
-        cid = w.register_channel("/json", "json", sid)
-        for t in range(3):
-            w.add_message(cid, log_time=t, data=b"{}", publish_time=t)
-        stats = w._Writer__statistics  # the writer's own statistics record, before it is written
-        stats.channel_message_counts[cid] = 10**12
-        stats.message_count = 10**12
-        w.finish()
+    _json_mcap(path, range(3), claim=10**12)
 
     def streams() -> list[tuple[str, int | None]]:
         with open_recording(path) as rec:

@@ -12,8 +12,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from nrtool.core.events import EventArray
 from nrtool.core.geometry import SensorGeometry
 from nrtool.errors import ReaderError
-from nrtool.io.mcap import serialize_event_array_cdr, serialize_image_cdr
-from nrtool.io.messages import (
+from nrtool.io.ros import (
     EventPacket,
     PacketDecoder,
     decode_compressed_image,
@@ -26,8 +25,11 @@ from nrtool.io.messages import (
     new_typestore,
     parse_event_packet,
     register_schema,
+    serialize_event_array_cdr,
+    serialize_image_cdr,
     stream_kind,
 )
+from nrtool.io.ros.events import new_evt3_state
 
 EVENT = "uint16 x\nuint16 y\ntime ts\nbool polarity\n"
 ARRAY = "std_msgs/Header header\nuint32 height\nuint32 width\ndvs_msgs/Event[] events\n"
@@ -152,7 +154,7 @@ def test_evt3_addresses_vectors_and_triggers():
 
 
 def test_evt3_wraps_and_keeps_state_across_packets():
-    state = np.zeros(7, np.int64)
+    state = new_evt3_state()
     a, _ = decode_evt3(_evt3([_w(0x8, 4095), _w(0x6, 4000), _w(0x0, 1), _w(0x2, 2)]), state)
     b, _ = decode_evt3(_evt3([_w(0x8, 0), _w(0x6, 3), _w(0x2, 3)]), state)  # y carried over
     assert a.t.tolist() == [(4095 << 12) | 4000]

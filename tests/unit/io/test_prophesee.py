@@ -19,12 +19,11 @@ import pytest
 from nrtool.core.events import EventArray
 from nrtool.core.geometry import SensorGeometry
 from nrtool.io import READERS, ReaderWarning, detect_format, open_recording
-from nrtool.io.prophesee import (
-    PropheseeDatRecording,
-    PropheseeRawRecording,
-    decode_evt2_words,
-    decode_evt3_words,
-)
+from nrtool.io.evt import decode_evt2, decode_evt3
+from nrtool.io.prophesee import raw as prophesee_raw
+from nrtool.io.prophesee import recording as prophesee_recording
+from nrtool.io.prophesee.dat import PropheseeDatRecording
+from nrtool.io.prophesee.raw import PropheseeRawRecording
 
 Events = tuple[list[int], list[int], list[int], list[int]]
 
@@ -262,8 +261,8 @@ def test_evt3_roundtrip_vectors_triggers_and_24_bit_wraps(
 def test_evt2_decoder_state_carries_across_calls(rng: np.random.Generator) -> None:
     ev = random_events(rng, 3000, t0=(1 << 34) - 500)
     w = np.frombuffer(evt2_words(*ev), "<u4")
-    a = decode_evt2_words(w[:1001])
-    b = decode_evt2_words(w[1001:], a[5])
+    a = decode_evt2(w[:1001])
+    b = decode_evt2(w[1001:], a[5])
     assert_same([np.concatenate([a[k], b[k]]) for k in range(4)], ev)
 
 
@@ -271,9 +270,9 @@ def test_evt3_decoder_state_carries_across_calls(rng: np.random.Generator) -> No
     ev = random_events(rng, 3000, t0=(1 << 24) - 5000, step=5)
     body, order = evt3_words(*ev)
     w = np.frombuffer(body, "<u2")
-    whole = decode_evt3_words(w)
-    a = decode_evt3_words(w[: len(w) // 3])
-    b = decode_evt3_words(w[len(w) // 3 :], a[5])
+    whole = decode_evt3(w)
+    a = decode_evt3(w[: len(w) // 3])
+    b = decode_evt3(w[len(w) // 3 :], a[5])
     for k in range(4):
         np.testing.assert_array_equal(np.concatenate([a[k], b[k]]), whole[k])
     assert_same(whole[:4], order)
@@ -406,9 +405,7 @@ def test_evt3_vectors_across_chunks_and_the_edge_match_the_chunker(tmp_path: Pat
 def test_triggers_beyond_one_buffer_are_all_counted(
     tmp_path: Path, rng: np.random.Generator, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import nrtool.io.prophesee as prophesee
-
-    monkeypatch.setattr(prophesee, "_TRIG_CAP", 3)  # many refills of the trigger buffer
+    monkeypatch.setattr(prophesee_raw, "TRIGGER_BUFFER", 3)  # many refills of the trigger buffer
     ev = random_events(rng, 3000)
     trig = [(int(ev[2][i]), i % 2, 1) for i in range(0, 3000, 150)]
     f = raw_file(tmp_path / "t.raw", "2.0", evt2_words(*ev, triggers=trig))
@@ -421,14 +418,12 @@ def test_triggers_beyond_one_buffer_are_all_counted(
 
 
 def test_raw_header_longer_than_the_first_read(tmp_path: Path, rng: np.random.Generator) -> None:
-    import nrtool.io.prophesee as prophesee
-
     ev = random_events(rng, 300)
     pad = "% comment " + "x" * 60 + "\n"
-    extra = pad * (2 * prophesee._FIRST_READ // len(pad))  # ~128 kB of '%' lines
+    extra = pad * (2 * prophesee_recording.FIRST_READ_BYTES // len(pad))  # ~128 kB of '%' lines
     f = raw_file(tmp_path / "h.raw", "2.0", evt2_words(*ev), extra=extra)
     with PropheseeRawRecording(f) as rec:
-        assert rec.data_start > prophesee._FIRST_READ
+        assert rec.data_start > prophesee_recording.FIRST_READ_BYTES
         assert rec.header.fields["serial_number"] == "00ab12cd"
     assert_same(read_all(f), ev)
 

@@ -14,7 +14,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from nrtool.errors import ReaderError
 from nrtool.io import ReaderWarning, open_recording
-from nrtool.io.rosbag import Ros1ScanRecording
+from nrtool.io.ros.ros1scan import Ros1ScanRecording, ros1_records_fit
 
 EVENT = "uint16 x\nuint16 y\ntime ts\nbool polarity\n"
 OLD_EVENT = "uint16 x\nuint16 y\nuint64 time\nbool polarity\n"  # pre-2015 rpg_dvs_ros layout
@@ -220,13 +220,16 @@ def test_stored_definition_wins_over_builtin(tmp_path, rng):
     assert ev.x.tolist() == want[0].tolist()
 
 
-def _sqlite_bag(tmp_path, rng):
+def _sqlite_bag(tmp_path, rng, name="bag", n_msgs=2, sized=True):
+    """A ROS 2 sqlite3 bag of dvs_msgs/EventArray (width/height 0 unless ``sized``)."""
     ts = _store(ros1=False)
-    msgs, want = _msgs(ts, "dvs_msgs", rng, n_msgs=2)
-    path = tmp_path / "bag"
+    msgs, want = _msgs(ts, "dvs_msgs", rng, n_msgs=n_msgs)
+    path = tmp_path / name
     with Writer2(path, version=9) as w:
         c = w.add_connection("/dvs/events", "dvs_msgs/msg/EventArray", typestore=ts)
         for t_ns, m in msgs:
+            if not sized:
+                m.width = m.height = 0
             w.write(c, t_ns, ts.serialize_cdr(m, "dvs_msgs/msg/EventArray"))
     return path, want
 
@@ -301,14 +304,7 @@ def test_unknown_types_are_listed_as_other(tmp_path):
 
 
 def test_sensor_from_data_when_messages_have_no_size(tmp_path, rng):
-    ts = _store(ros1=False)
-    msgs, want = _msgs(ts, "dvs_msgs", rng, n_msgs=3)
-    path = tmp_path / "nosize"
-    with Writer2(path, version=9) as w:
-        c = w.add_connection("/dvs/events", "dvs_msgs/msg/EventArray", typestore=ts)
-        for t_ns, m in msgs:
-            m.width = m.height = 0
-            w.write(c, t_ns, ts.serialize_cdr(m, "dvs_msgs/msg/EventArray"))
+    path, want = _sqlite_bag(tmp_path, rng, "nosize", n_msgs=3, sized=False)
     with open_recording(path) as rec, pytest.warns(ReaderWarning, match="no width/height"):
         ev = rec.read_events()
     assert ev.sensor.width == int(want[0].max()) + 1
@@ -340,7 +336,6 @@ def test_ros1_record_length_past_the_end_is_one_line_in_bounded_memory(
         pos = last
     data[pos : pos + 4] = (0xFFFFFFF0).to_bytes(4, "little")
     path.write_bytes(bytes(data))
-    from nrtool.io.rosbag import ros1_records_fit
 
     assert not ros1_records_fit(path)
     for argv in (["inspect", path], ["convert", path, "-o", tmp_path / "o.h5", "-q"]):

@@ -47,7 +47,7 @@ WRITE_TOO_MUCH = textwrap.dedent(
         from nrtool.io.aedat import Aedat4Writer
         w = Aedat4Writer(out, s)
     else:
-        from nrtool.io.mcap import McapEventWriter
+        from nrtool.io.ros.mcap_writer import McapEventWriter
         w = McapEventWriter(out, s)
     try:
         with w:

@@ -1,17 +1,15 @@
-"""Plain MCAP files (and rosbag2's MCAP storage) through the ``mcap`` library; MCAP writer.
+"""Plain MCAP files (and rosbag2's MCAP storage) through the ``mcap`` library.
 
-``formats.md`` §8. Reading: the summary section (schemas, channels, statistics, chunk indexes)
-gives topics and counts without a scan, and time windows seek through the chunk indexes; a
-file without summary or index (an interrupted recording) is read linearly, and a damaged or cut
-file is read up to the damage with a warning naming the offset. Messages of ``ros1`` and
-``cdr`` encodings go to the decoders of :mod:`nrtool.io.messages`; schemas are registered from
-the file (``ros1msg``, ``ros2msg`` and — after light clean-up — ``ros2idl``), built-in
-definitions fill in what a file lacks.
+``formats.md`` §8. The summary section (schemas, channels, statistics, chunk indexes) gives
+topics and counts without a scan, and time windows seek through the chunk indexes; a file
+without summary or index (an interrupted recording) is read linearly, and a damaged or cut file
+is read up to the damage with a warning naming the offset. Messages of ``ros1`` and ``cdr``
+encodings go to the decoders of :mod:`nrtool.io.ros.events` and :mod:`nrtool.io.ros.images`;
+schemas are registered from the file (``ros1msg``, ``ros2msg`` and — after light clean-up —
+``ros2idl``), built-in definitions fill in what a file lacks. The writer is
+:class:`nrtool.io.ros.mcap_writer.McapEventWriter`.
 
-Writing: :class:`McapEventWriter` writes ROS2 ``dvs_msgs/msg/EventArray`` (and
-``sensor_msgs/msg/Image`` for frames) serialised by the vectorised CDR encoder below, with
-``ros2msg`` schemas, zstd chunks and a summary — readable by rosbags, mcap-ros2-support and
-Foxglove Studio.
+mcap is imported on first use, not with this module.
 """
 
 from __future__ import annotations
@@ -19,40 +17,29 @@ from __future__ import annotations
 import struct
 from collections.abc import Iterator
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from nrtool.core.events import EventArray
-from nrtool.core.frames import FrameStream
-from nrtool.core.geometry import SensorGeometry
 from nrtool.errors import ReaderError
 from nrtool.io._chunks import warn_reader
-from nrtool.io.base import EventWriter
-from nrtool.io.messages import (
-    MessageRecording,
-    Serialization,
-    TopicInfo,
-    _layout_matches,
+from nrtool.io.ros.bagmeta import mark_piece
+from nrtool.io.ros.msgtypes import Serialization, normalize_msgtype
+from nrtool.io.ros.recording import MessageRecording, RawMessage
+from nrtool.io.ros.topics import TopicInfo, first_line
+from nrtool.io.ros.typestore import (
     add_builtin_types,
+    layout_matches,
     new_typestore,
-    normalize_msgtype,
     register_schema,
 )
+from nrtool.io.sniff import MCAP_MAGIC, sniff_mcap, with_sniff
 
-__all__ = [
-    "DVS_EVENT_ARRAY_MSG",
-    "McapEventWriter",
-    "McapRecording",
-    "serialize_event_array_cdr",
-    "serialize_image_cdr",
-]
+if TYPE_CHECKING:
+    from rosbags.typesys.store import Typestore
 
-
-def _first_line(err: BaseException) -> str:
-    text = str(err).strip()
-    return text.splitlines()[0] if text else type(err).__name__
+__all__ = ["McapRecording"]
 
 
 #: Largest plausible compression of Message records inside MCAP chunks (zstd on constant
@@ -60,6 +47,7 @@ def _first_line(err: BaseException) -> str:
 _MAX_RECORD_RATIO = 4096
 
 
+@with_sniff(sniff_mcap)
 class McapRecording(MessageRecording):
     """A plain MCAP file, or the ``.mcap`` files of a rosbag2 MCAP-storage bag directory.
 
@@ -77,16 +65,14 @@ class McapRecording(MessageRecording):
             self.format = "rosbag2-mcap"
         for f in self.files:
             with f.open("rb") as fh:
-                if fh.read(8) != b"\x89MCAP0\r\n":
+                if fh.read(8) != MCAP_MAGIC:
                     msg = f"{f}: not an MCAP file (expected the MCAP magic at offset 0)"
                     raise ReaderError(msg)
         self._summaries: list[Any] = [self._summary(f) for f in self.files]
         if not files:
-            from nrtool.io.rosbag import mark_piece
-
             mark_piece(self, self.path)  # one file of a split ROS 2 bag says so
         self._topic_list: list[TopicInfo] | None = None
-        self._ts: Any = None
+        self._ts: Typestore | None = None
         self._channels: dict[str, list[tuple[int, int]]] = {}  # topic → (file index, channel id)
         self._profile = ""
         #: (file index, channel id) → first, last log time ns, for files read linearly
@@ -114,7 +100,7 @@ class McapRecording(MessageRecording):
                 ).records
             except Exception as err:  # mcap, zstd and lz4 raise their own types for damage
                 warn_reader(
-                    f"{f}: damaged or truncated near offset {fh.tell()} ({_first_line(err)}); "
+                    f"{f}: damaged or truncated near offset {fh.tell()} ({first_line(err)}); "
                     "read up to there"
                 )
 
@@ -208,7 +194,7 @@ class McapRecording(MessageRecording):
                 typ if enc in ("ros1", "cdr") else f"{typ} ({enc})",
                 counts.get(key, 0),
                 ser,
-                _layout_matches(ts, typ),
+                layout_matches(ts, typ),
                 note,
                 extra={
                     "message_encoding": enc,
@@ -218,13 +204,13 @@ class McapRecording(MessageRecording):
         self._topic_list = list(by.values())
         return self._topic_list
 
-    def _typestore(self) -> Any:
+    def _typestore(self) -> Typestore | None:
         self._topics()
         return self._ts
 
     def _raw_messages(
         self, topic: str, start_ns: int | None = None, stop_ns: int | None = None
-    ) -> Iterator[tuple[bytes | memoryview, int]]:
+    ) -> Iterator[RawMessage]:
         from mcap.reader import make_reader
         from mcap.records import Message
 
@@ -249,7 +235,7 @@ class McapRecording(MessageRecording):
                                 yield m.data, int(m.log_time)
                     except Exception as err:  # mcap/zstd/lz4 errors: damaged chunk
                         warn_reader(
-                            f"{f}: damaged chunk near offset {fh.tell()} ({_first_line(err)}); "
+                            f"{f}: damaged chunk near offset {fh.tell()} ({first_line(err)}); "
                             "read up to there"
                         )
                 continue
@@ -340,182 +326,3 @@ class McapRecording(MessageRecording):
         if self.piece_note:
             out["piece"] = self.piece_note
         return out
-
-
-# ================================================================== writer
-DVS_EVENT_MSG = "uint16 x\nuint16 y\nbuiltin_interfaces/Time ts\nbool polarity\n"
-DVS_EVENT_ARRAY_MSG = (
-    "std_msgs/Header header\nuint32 height\nuint32 width\ndvs_msgs/Event[] events\n"
-    "================================================================================\n"
-    "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n"
-    "================================================================================\n"
-    "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"
-    "================================================================================\n"
-    f"MSG: dvs_msgs/Event\n{DVS_EVENT_MSG}"
-)
-IMAGE_MSG = (
-    "std_msgs/Header header\nuint32 height\nuint32 width\nstring encoding\nuint8 is_bigendian\n"
-    "uint32 step\nuint8[] data\n"
-    "================================================================================\n"
-    "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n"
-    "================================================================================\n"
-    "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"
-)
-
-
-def _cdr_header(stamp_ns: int, frame_id: str) -> bytes:
-    fid = frame_id.encode() + b"\x00"
-    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
-    b = b"\x00\x01\x00\x00" + struct.pack("<iII", sec, nsec, len(fid)) + fid
-    return b + b"\x00" * (-(len(b) - 4) % 4)
-
-
-def serialize_event_array_cdr(ev: EventArray, frame_id: str = "camera") -> bytes:
-    """CDR bytes of a ROS2 ``dvs_msgs/msg/EventArray`` (vectorised; stamp = first event).
-
-    Element 0 takes 14 bytes and every later element 16 (``formats.md`` §6).
-    """
-    n = len(ev)
-    stamp = int(ev.t[0]) * 1000 if n else 0
-    head = _cdr_header(stamp, frame_id) + struct.pack("<III", ev.sensor.height, ev.sensor.width, n)
-    if not n:
-        return head
-    sec = ev.t // 1_000_000
-    nsec = (ev.t % 1_000_000) * 1000
-    first = struct.pack(
-        "<HHiIB", int(ev.x[0]), int(ev.y[0]), int(sec[0]), int(nsec[0]), int(ev.p[0])
-    )
-    body = np.zeros(
-        max(0, n - 1),
-        np.dtype(
-            {
-                "names": ["x", "y", "sec", "nsec", "p"],
-                "formats": ["<u2", "<u2", "<i4", "<u4", "u1"],
-                "offsets": [0, 2, 6, 10, 14],
-                "itemsize": 16,
-            }
-        ),
-    )
-    body["x"], body["y"], body["sec"], body["nsec"], body["p"] = (
-        ev.x[1:],
-        ev.y[1:],
-        sec[1:],
-        nsec[1:],
-        ev.p[1:],
-    )
-    # 13 bytes of element 0, one pad byte, then the 16-byte elements (the last one's pad is cut)
-    return head + first + b"\x00" + body.tobytes()[:-1] if n > 1 else head + first
-
-
-def serialize_image_cdr(
-    img: NDArray[np.uint8], encoding: str, stamp_ns: int, frame_id: str = "camera"
-) -> bytes:
-    """CDR bytes of a ROS2 ``sensor_msgs/msg/Image`` (rows unpadded)."""
-    h, w = img.shape[:2]
-    ch = 1 if img.ndim == 2 else img.shape[2]
-    enc = encoding.encode() + b"\x00"
-    b = _cdr_header(stamp_ns, frame_id) + struct.pack("<III", h, w, len(enc)) + enc
-    b += b"\x00"  # is_bigendian
-    b += b"\x00" * (-(len(b) - 4) % 4)
-    data = np.ascontiguousarray(img).tobytes()
-    return b + struct.pack("<II", w * ch, len(data)) + data
-
-
-class McapEventWriter(EventWriter):
-    """Write events (and frames) to MCAP with ROS2 ``dvs_msgs/EventArray``/``sensor_msgs/Image``.
-
-    Each event chunk is split into messages of at most ``events_per_message`` events; log time
-    = stamp = the message's first event time. zstd chunks, with a summary and message indexes.
-    Written to a temporary name and renamed on :meth:`close`.
-
-    Args:
-        path: output ``.mcap`` file.
-        sensor: event resolution (message ``width``/``height``).
-        events_topic: topic of the events.
-        frames_topic: topic of the frames.
-        frame_id: header frame id.
-        events_per_message: message size.
-    """
-
-    def __init__(
-        self,
-        path: str | Path,
-        sensor: SensorGeometry,
-        *,
-        events_topic: str = "/dvs/events",
-        frames_topic: str = "/dvs/image_raw",
-        frame_id: str = "camera",
-        events_per_message: int = 20_000,
-    ) -> None:
-        super().__init__(path, sensor)
-        self.events_topic = events_topic
-        self.frames_topic = frames_topic
-        self.frame_id = frame_id
-        self.per_msg = max(1, int(events_per_message))
-        self._fh: IO[bytes] | None = None
-        self._w: Any = None
-        self._ev_ch = self._img_ch = -1
-        self._seq = 0
-
-    def _open_tmp(self, tmp: Path) -> None:
-        from mcap.writer import CompressionType, Writer
-
-        from nrtool import __version__
-
-        self._fh = tmp.open("wb")
-        self._w = Writer(self._fh, compression=CompressionType.ZSTD)
-        self._w.start(profile="ros2", library=f"nrtool {__version__}")
-        sid = self._w.register_schema(
-            "dvs_msgs/msg/EventArray", "ros2msg", DVS_EVENT_ARRAY_MSG.encode()
-        )
-        self._ev_ch = self._w.register_channel(self.events_topic, "cdr", sid)
-        iid = self._w.register_schema("sensor_msgs/msg/Image", "ros2msg", IMAGE_MSG.encode())
-        self._img_ch = self._w.register_channel(self.frames_topic, "cdr", iid)
-
-    def _writer(self) -> Any:
-        if self._w is None:
-            msg = "McapEventWriter is not open (use it as a context manager)"
-            raise RuntimeError(msg)
-        return self._w
-
-    def _write_events(self, ev: EventArray) -> None:
-        w = self._writer()
-        for a in range(0, len(ev), self.per_msg):
-            part = ev[a : a + self.per_msg]
-            t_ns = int(part.t[0]) * 1000
-            w.add_message(
-                self._ev_ch,
-                log_time=t_ns,
-                data=serialize_event_array_cdr(part, self.frame_id),
-                publish_time=t_ns,
-                sequence=self._seq,
-            )
-            self._seq += 1
-
-    def _write_frames(self, frames: FrameStream) -> None:
-        # frames become sensor_msgs/Image messages (mono8, bgr8 or rgb8)
-        w = self._writer()
-        enc = {"gray": "mono8", "bgr": "bgr8", "rgb": "rgb8"}[frames.color]
-        for img, t in zip(frames.frames, frames.t, strict=True):
-            t_ns = int(t) * 1000
-            w.add_message(
-                self._img_ch,
-                log_time=t_ns,
-                publish_time=t_ns,
-                sequence=self._seq,
-                data=serialize_image_cdr(img, enc, t_ns, self.frame_id),
-            )
-            self._seq += 1
-
-    def _finish(self) -> None:
-        self._writer().finish()  # summary, indexes and footer
-        if self._fh is not None:
-            self._fh.close()
-        self._fh = None
-        self._w = None
-
-    def _discard(self) -> None:
-        if self._fh is not None:
-            self._fh.close()
-            self._fh = None
-        self._w = None

@@ -30,12 +30,12 @@ any file is opened, so its filters (Blosc, Blosc2, Zstd, LZ4, bitshuffle, …) a
 
 from __future__ import annotations
 
-import contextlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import h5py
 import numpy as np
 from numpy.typing import NDArray
 
@@ -46,196 +46,12 @@ from nrtool.core.units import s_to_us
 from nrtool.errors import ReaderError
 from nrtool.io._chunks import EventChunker, warn_reader
 from nrtool.io.base import Recording, StreamInfo, window_slice
+from nrtool.io.hdf5.checks import check_dataset, check_links, int_attr, read_slice
 
-__all__ = [
-    "ForeignHdf5Recording",
-    "MvsecSequenceRecording",
-    "check_dataset",
-    "check_links",
-    "damaged_data",
-    "detect_layout",
-    "int_attr",
-]
+__all__ = ["ForeignHdf5Recording", "detect_layout", "to_frames"]
 
 _READ_ROWS = 1 << 20
-#: Largest ratio of declared to stored bytes a dataset may show. Measured on constant data in
-#: 64 k-element chunks: gzip ≈ 990:1, Blosc-LZ4 ≈ 240:1, LZF ≈ 88:1; twice gzip's ratio leaves
-#: room for real files and still bounds what a small file can make a reader stream.
-MAX_COMPRESSION_RATIO = 2048
-#: Declared bytes always allowed on top of the ratio bound (tiny datasets, headers).
-_SLACK_BYTES = 1 << 20
 Cols = tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]
-
-
-def _h5py() -> Any:
-    import h5py
-    import hdf5plugin  # noqa: F401 - registers the Blosc/Zstd/LZ4 filters DSEC files use
-
-    return h5py
-
-
-def _read(ds: Any, sl: Any, path: Path) -> NDArray[Any]:
-    with damaged_data(path, f"{ds.name}[{sl}]"):
-        return np.asarray(ds[sl])
-
-
-#: HDF5's words for a filter that is not installed (as opposed to one that fails on bad data)
-_MISSING_FILTER = ("can't open directory", "not registered", "required filter", "plugin")
-
-
-@contextlib.contextmanager
-def damaged_data(path: Path, what: str) -> Iterator[None]:
-    """Turn an HDF5 read failure inside the block into one :class:`ReaderError` line.
-
-    h5py raises ``OSError`` for unreadable data (damaged compressed chunks: "filter returned
-    failure during read", bad B-tree signatures) and ``RuntimeError`` for damaged metadata
-    (object headers, link tables); neither names the file. A filter that is not installed gets
-    its own message, because its fix is an installation, not a new file.
-
-    Args:
-        path: the input file, for the message.
-        what: what was being read (``"events 0..65536"``, ``"frames/t"``).
-    """
-    try:
-        yield
-    except (OSError, RuntimeError) as err:
-        text = str(err).strip()
-        first = text.splitlines()[0] if text else type(err).__name__
-        if any(m in text.lower() for m in _MISSING_FILTER):
-            msg = (
-                f"{path}: {what} uses an HDF5 compression filter that is not available to this "
-                "HDF5 installation (reinstall nrtool to restore hdf5plugin)"
-            )
-        else:
-            msg = f"{path}: cannot read {what}: damaged HDF5 data ({first})"
-        raise ReaderError(msg) from err
-
-
-def check_links(h5: Any, path: Path) -> None:
-    """Refuse HDF5 external links anywhere in an open file.
-
-    An external link makes HDF5 open another file named inside this one; reading it would
-    copy another local file's data into nrtool's outputs. Datasets with external storage or
-    virtual (VDS) layouts are refused by :func:`check_dataset`.
-
-    Raises:
-        ReaderError: naming the file and the link.
-    """
-    h5py = _h5py()
-
-    found: list[tuple[str, Any]] = []
-
-    def visit(name: str, link: Any) -> bool | None:
-        # an exception raised inside h5py's visitor is mangled; stop and raise outside
-        if isinstance(link, h5py.ExternalLink):
-            found.append((name, link))
-            return True
-        return None
-
-    with damaged_data(path, "the link table"):
-        h5.visititems_links(visit)
-    if found:
-        name, link = found[0]
-        msg = (
-            f"{path}: /{name} is an external link to {link.filename}:{link.path}; "
-            "nrtool does not follow links out of an input file"
-        )
-        raise ReaderError(msg)
-
-
-def check_dataset(
-    ds: Any, path: Path, *, ndim: tuple[int, ...] | None = None, kinds: str = "uifb"
-) -> Any:
-    """Check one dataset before reading it; return it.
-
-    Refuses what is not a dataset, external storage and virtual datasets (both read bytes
-    from other files), a rank or dtype kind other than expected, and a declared size the file
-    cannot hold: a chunk never written (it reads as the fill value) or more than
-    :data:`MAX_COMPRESSION_RATIO` times the bytes stored.
-
-    Args:
-        ds: the h5py object.
-        path: the file, for messages.
-        ndim: accepted ranks, or None for any.
-        kinds: accepted numpy dtype kinds (``"u"`` unsigned, ``"i"`` signed, ``"f"`` float,
-            ``"b"`` bool).
-
-    Raises:
-        ReaderError: naming the file and the dataset.
-    """
-    h5py = _h5py()
-    if not isinstance(ds, h5py.Dataset):
-        msg = f"{path}: {getattr(ds, 'name', ds)} is not a dataset"
-        raise ReaderError(msg)
-    name = ds.name
-    if ds.is_virtual:
-        msg = f"{path}: dataset {name} is a virtual dataset (its data lives in other files)"
-        raise ReaderError(msg)
-    if ds.external:
-        files = ", ".join(sorted({str(e[0]) for e in ds.external}))
-        msg = f"{path}: dataset {name} uses HDF5 external storage ({files}); refused"
-        raise ReaderError(msg)
-    if ndim is not None and ds.ndim not in ndim:
-        want = " or ".join(f"{k}-D" for k in ndim)
-        msg = f"{path}: dataset {name} has shape {ds.shape}, expected {want}"
-        raise ReaderError(msg)
-    if ds.dtype.kind not in kinds:
-        msg = f"{path}: dataset {name} has dtype {ds.dtype}, expected a numeric column"
-        raise ReaderError(msg)
-    declared = int(np.prod(ds.shape, dtype=object)) * int(ds.dtype.itemsize)
-    if declared == 0:
-        return ds
-    with damaged_data(path, f"the storage of dataset {name}"):
-        stored = int(ds.id.get_storage_size())
-        have = int(ds.id.get_num_chunks()) if ds.chunks is not None else 0
-    if ds.chunks is not None:
-        need = 1
-        for size, c in zip(ds.shape, ds.chunks, strict=True):
-            need *= -(-int(size) // int(c))
-        if have < need:
-            msg = (
-                f"{path}: dataset {name} declares {ds.shape[0]} rows but only {have} of its "
-                f"{need} chunks are written (damaged or crafted file)"
-            )
-            raise ReaderError(msg)
-    elif stored < declared:
-        msg = (
-            f"{path}: dataset {name} declares {ds.shape[0]} rows ({declared} bytes) but stores "
-            f"{stored} bytes (damaged or crafted file)"
-        )
-        raise ReaderError(msg)
-    if declared > MAX_COMPRESSION_RATIO * stored + _SLACK_BYTES:
-        msg = (
-            f"{path}: dataset {name} declares {ds.shape[0]} rows ({declared} bytes) in "
-            f"{stored} stored bytes, more than {MAX_COMPRESSION_RATIO}:1 compression "
-            "(damaged or crafted file)"
-        )
-        raise ReaderError(msg)
-    return ds
-
-
-def int_attr(obj: Any, name: str, path: Path, lo: int, hi: int, default: int | None = None) -> int:
-    """An integer attribute within ``[lo, hi]``.
-
-    Raises:
-        ReaderError: missing (without ``default``), not an integer, or out of range; the
-            message names the file and the attribute.
-    """
-    if name not in obj.attrs:
-        if default is not None:
-            return default
-        msg = f"{path}: missing attribute {name!r}"
-        raise ReaderError(msg)
-    raw = obj.attrs[name]
-    v = np.asarray(raw)
-    if v.shape != () or v.dtype.kind not in "ui":
-        msg = f"{path}: attribute {name!r} is {raw!r}, expected an integer"
-        raise ReaderError(msg)
-    val = int(v)
-    if not lo <= val <= hi:
-        msg = f"{path}: attribute {name!r} is {val}, expected {lo}..{hi}"
-        raise ReaderError(msg)
-    return val
 
 
 def _columns(
@@ -296,7 +112,7 @@ def _slicer(ds: Any) -> Callable[[int, int], NDArray[np.uint8]]:
 
 def detect_layout(h5: Any) -> str | None:
     """Return the layout name of an open h5py file, or None when no event layout matches."""
-    if "events" in h5 and isinstance(h5["events"], _h5py().Group):
+    if "events" in h5 and isinstance(h5["events"], h5py.Group):
         g = h5["events"]
         if all(k in g for k in ("x", "y", "t", "p")):
             return "dsec"
@@ -370,7 +186,6 @@ class ForeignHdf5Recording(Recording):
 
     def __init__(self, path: str | Path, layout: str | None = None) -> None:
         super().__init__(path)
-        h5py = _h5py()
         try:
             self._h5 = h5py.File(self.path, "r")
         except OSError as err:
@@ -414,7 +229,7 @@ class ForeignHdf5Recording(Recording):
         cols, n = _columns(g, ("x", "y", "t", "p"), path, ("ui", "ui", "ui", "uib"))
 
         def read(a: int, b: int) -> Cols:
-            x, y, t, p = (_read(c, slice(a, b), path) for c in cols)
+            x, y, t, p = (read_slice(c, slice(a, b), path) for c in cols)
             return (
                 x.astype(np.int64),
                 y.astype(np.int64),
@@ -457,7 +272,7 @@ class ForeignHdf5Recording(Recording):
         cols, n = _columns(g, ("xs", "ys", "ts", "ps"), path, ("uif", "uif", "uif", "uifb"))
 
         def read(a: int, b: int) -> Cols:
-            x, y, t, p = (_read(c, slice(a, b), path) for c in cols)
+            x, y, t, p = (read_slice(c, slice(a, b), path) for c in cols)
             return (
                 _coord(x),
                 _coord(y),
@@ -523,7 +338,7 @@ class ForeignHdf5Recording(Recording):
             return np.asarray(v).astype(np.int64)
 
         def read(a: int, b: int) -> Cols:
-            rows = _read(ds, slice(a, b), path)
+            rows = read_slice(ds, slice(a, b), path)
             return (
                 _coord(rows[:, ix]),
                 _coord(rows[:, iy]),
@@ -722,7 +537,7 @@ class ForeignHdf5Recording(Recording):
         sl = window_slice(f.t, start_us, stop_us)
         for a in range(sl.start, sl.stop, chunk_size):
             b = min(a + chunk_size, sl.stop)
-            yield _to_frames(f.load(a, b), f.t[a:b], self.path)
+            yield to_frames(f.load(a, b), f.t[a:b], self.path)
 
     def close(self) -> None:
         """Close the HDF5 file."""
@@ -743,7 +558,8 @@ def _same_length(data: Any, t: Any, path: Path) -> None:
         raise ReaderError(msg)
 
 
-def _to_frames(data: NDArray[Any], t: NDArray[np.int64], path: Path) -> FrameStream:
+def to_frames(data: NDArray[Any], t: NDArray[np.int64], path: Path) -> FrameStream:
+    """Frames (N, H, W[, 3]) of any integer or float dtype as uint8 gray/BGR at times t (µs)."""
     arr = np.asarray(data)
     if arr.dtype == np.uint16:
         arr = arr >> 8
@@ -758,112 +574,3 @@ def _to_frames(data: NDArray[Any], t: NDArray[np.int64], path: Path) -> FrameStr
         msg = f"{path}: frames of shape {arr.shape[1:]} are neither (H, W) nor (H, W, 3)"
         raise ReaderError(msg)
     return FrameStream(np.ascontiguousarray(arr), t, color)
-
-
-class MvsecSequenceRecording(Recording):
-    """A folder of consecutive MVSEC window excerpts read as one recording.
-
-    Events are concatenated in file-name order; frames are ``image1`` of every file plus
-    ``image2`` of the last (``image2`` of file k is ``image1`` of file k+1, so each frame is
-    read once). Requires every file to be in the ``mvsec-excerpt`` layout.
-    """
-
-    format = "hdf5-mvsec-sequence"
-
-    def __init__(self, path: str | Path) -> None:
-        super().__init__(path)
-        self.files = sorted(
-            q for q in self.path.iterdir() if q.suffix.lower() in (".h5", ".hdf5", ".hdf")
-        )
-        if not self.files:
-            msg = f"{self.path}: no HDF5 files in the folder"
-            raise ReaderError(msg)
-        self._parts: list[ForeignHdf5Recording] = []
-        try:
-            for q in self.files:
-                r = ForeignHdf5Recording(q)
-                self._parts.append(r)
-                if r.layout != "mvsec-excerpt":
-                    msg = f"{q}: layout {r.layout} is not an MVSEC window excerpt; open it alone"
-                    raise ReaderError(msg)  # noqa: TRY301 - the handler only closes files
-        except BaseException:
-            self.close()
-            raise
-        self._streams: list[StreamInfo] | None = None
-
-    def _frame_refs(self) -> list[tuple[int, int, int]]:
-        """(part index, frame index within the part, t µs) of the unique frames."""
-        refs = []
-        for k, r in enumerate(self._parts):
-            f = r._frames[0] if r._frames else None
-            if f is None:
-                continue
-            refs.append((k, 0, int(f.t[0])))
-            if k == len(self._parts) - 1 and len(f.t) > 1:
-                refs.append((k, 1, int(f.t[1])))
-        return refs
-
-    @property
-    def streams(self) -> list[StreamInfo]:
-        """One ``events`` and one ``frames`` stream over all files."""
-        if self._streams is None:
-            ss = [r.streams[0] for r in self._parts]
-            n = sum(s.count or 0 for s in ss)
-            nz = [s for s in ss if s.count]
-            out = [
-                StreamInfo(
-                    "events",
-                    "events",
-                    count=n,
-                    sensor=ss[0].sensor,
-                    t_start_us=nz[0].t_start_us if nz else None,
-                    t_end_us=nz[-1].t_end_us if nz else None,
-                    msg_type="mvsec-excerpt sequence",
-                    extra={"files": len(self.files)},
-                )
-            ]
-            refs = self._frame_refs()
-            if refs:
-                out.append(
-                    StreamInfo(
-                        "frames",
-                        "frames",
-                        count=len(refs),
-                        sensor=ss[0].sensor,
-                        t_start_us=refs[0][2],
-                        t_end_us=refs[-1][2],
-                        msg_type="mvsec-excerpt uint8",
-                    )
-                )
-            self._streams = out
-        return self._streams
-
-    def _iter_events(
-        self, info: StreamInfo, start_us: int | None, stop_us: int | None, chunk_size: int
-    ) -> Iterator[EventArray]:
-        sensor = info.sensor or SensorGeometry(346, 260)
-        ch = EventChunker(sensor, chunk_size, start_us, stop_us, str(self.path))
-        for r in self._parts:
-            for ev in r._iter_events(r.streams[0], start_us, stop_us, chunk_size):
-                yield from ch.push(ev.x, ev.y, ev.t, ev.p)
-        yield from ch.finish()
-
-    def _iter_frames(
-        self, info: StreamInfo, start_us: int | None, stop_us: int | None, chunk_size: int
-    ) -> Iterator[FrameStream]:
-        refs = [
-            r
-            for r in self._frame_refs()
-            if (start_us is None or r[2] >= start_us) and (stop_us is None or r[2] < stop_us)
-        ]
-        for a in range(0, len(refs), chunk_size):
-            block = refs[a : a + chunk_size]
-            imgs = [self._parts[k]._frames[0].load(i, i + 1)[0] for k, i, _ in block]
-            yield _to_frames(
-                np.stack(imgs), np.asarray([t for _, _, t in block], np.int64), self.path
-            )
-
-    def close(self) -> None:
-        """Close every file."""
-        for r in self._parts:
-            r.close()
