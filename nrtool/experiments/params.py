@@ -6,20 +6,24 @@ A parameter set is a nested mapping with the same keys as ``--set``: the top-lev
 (:class:`nrtool.sim.loop.LoopConfig`, e.g. ``motion.delta_obs``). ``--params`` takes a name from
 :data:`PARAMETER_SETS` or a TOML file with those keys; ``--set`` items are applied on top.
 
+The values live in one place only: each registered name is the file ``recipes/NAME.toml`` of
+the checkout (:data:`RECIPES_DIR`), read on first use and cached (:data:`PARAMETER_SET_FILES`
+maps names to files; ``default`` is an older name of ``spec-defaults``). This module holds the
+registry, the loading, validation and lookup, never a value.
+
 ``default`` is the spec's defaults (``algorithms.md`` §11). ``tuned_task1`` is the set tuned on
-the **tuning** scenarios 1–3 only (as the paper did), recorded in ``recipes/tuned_task1.toml``
-(the test suite checks that the file and this table agree). How it was found is in that file's
-comments and in the fidelity report. ``tuned_task1_v2`` is ``tuned_task1`` plus a radius of
-influence p₀ = 20 cells, re-tuned on scenarios 1–3 (validation 4 and 6 as a check) after the
-scene lighting was calibrated for M1 visibility (:mod:`nrtool.sim.scenes`); it is recorded in
-``recipes/tuned_task1_v2.toml``. Both sets are meant for the current (sun) lighting; the
-earlier ``tuned_task1`` numbers in the report were measured under the old lighting.
-``tuned_task1_v3`` (tuned on scenario 1 with the Task 1 validation scenarios 4–6 as the check;
-``recipes/tuned_task1_v3.toml``) renders the camera at 320×240 and erodes with s_BE = 2 at that
-resolution, which removes the background's sub-2-px ego-motion edges but keeps a near
-obstacle's outline; with the background gone the decoder gain can be high (C_δ 12000, φ_max
-500) and θ low (20). It meets the Task 1 fidelity target (93 % on testing 12–16) at about 3×
-the render cost of the 160×120 sets.
+the **tuning** scenarios 1–3 only (as the paper did), ``recipes/tuned_task1.toml``; how it was
+found is in that file's comments and in the fidelity report. ``tuned_task1_v2`` is
+``tuned_task1`` plus a radius of influence p₀ = 20 cells, re-tuned on scenarios 1–3 (validation
+4 and 6 as a check) after the scene lighting was calibrated for M1 visibility
+(:mod:`nrtool.sim.scenes`); it is ``recipes/tuned_task1_v2.toml``. Both sets are meant for the
+current (sun) lighting; the earlier ``tuned_task1`` numbers in the report were measured under
+the old lighting. ``tuned_task1_v3`` (tuned on scenario 1 with the Task 1 validation scenarios
+4–6 as the check; ``recipes/tuned_task1_v3.toml``) renders the camera at 320×240 and erodes with
+s_BE = 2 at that resolution, which removes the background's sub-2-px ego-motion edges but keeps
+a near obstacle's outline; with the background gone the decoder gain can be high (C_δ 12000,
+φ_max 500) and θ low (20). It meets the Task 1 fidelity target (93 % on testing 12–16) at about
+3× the render cost of the 160×120 sets.
 
 Stable names (registered names never change meaning; a re-tuned set gets a new name and
 becomes the default only after the fidelity protocol has validated it):
@@ -38,45 +42,95 @@ becomes the default only after the fidelity protocol has validated it):
 from __future__ import annotations
 
 import copy
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
+from functools import cache
 from pathlib import Path
 from typing import Any
 
 from nrtool.core.config import apply_overrides, build_config, load_toml
+from nrtool.emulate import EMULATORS
 from nrtool.errors import ConfigError
+from nrtool.experiments.feedback import FEEDBACK_KEYS, FeedbackConfig, split_overrides
+from nrtool.sim.loop import LoopConfig
 
-__all__ = ["DEFAULT_PARAMS", "PARAMETER_SETS", "ResolvedParams", "load_params", "resolve_params"]
+__all__ = [
+    "DEFAULT_PARAMS",
+    "PARAMETER_SETS",
+    "PARAMETER_SET_FILES",
+    "RECIPES_DIR",
+    "ResolvedParams",
+    "load_params",
+    "parameter_set_path",
+    "resolve_params",
+    "validate_parameter_sets",
+]
 
 #: The set used when ``--params`` (or a recipe's ``params``) is not given.
 DEFAULT_PARAMS = "paper-sim"
 
-#: Named parameter sets (nested, ``--set`` key layout).
-PARAMETER_SETS: dict[str, dict[str, Any]] = {
-    "default": {},
-    "tuned_task1": {
-        "emulate": {"theta": 30.0},
-        "snn": {"erosion": 0},
-        "decode": {"t_act": 0.3, "pf": {"c_delta": 1000.0, "phi_max": 150.0}},
-    },
-    "tuned_task1_v2": {
-        "emulate": {"theta": 30.0},
-        "snn": {"erosion": 0},
-        "decode": {"t_act": 0.3, "pf": {"c_delta": 1000.0, "phi_max": 150.0, "p0": 20.0}},
-    },
-    "tuned_task1_v3": {
-        "camera": {"width": 320, "height": 240},
-        "emulate": {"theta": 20.0},
-        "snn": {"erosion": 2},
-        "decode": {"t_act": 0.3, "pf": {"c_delta": 12000.0, "phi_max": 500.0, "p0": 20.0}},
-    },
+#: The folder of the parameter-set files: ``recipes/`` of the checkout nrtool runs from.
+RECIPES_DIR = Path(__file__).resolve().parents[2] / "recipes"
+
+#: Registered names → file stem in :data:`RECIPES_DIR` (iteration order of
+#: :data:`PARAMETER_SETS`). A registered name never changes meaning (module docstring).
+PARAMETER_SET_FILES: dict[str, str] = {
+    "default": "spec-defaults",  # the older name of spec-defaults, same meaning
+    "tuned_task1": "tuned_task1",
+    "tuned_task1_v2": "tuned_task1_v2",
+    "tuned_task1_v3": "tuned_task1_v3",
+    "spec-defaults": "spec-defaults",
+    "paper-sim": "paper-sim",
+    "paper-real": "paper-real",
 }
-PARAMETER_SETS["spec-defaults"] = {}
-PARAMETER_SETS["paper-sim"] = copy.deepcopy(PARAMETER_SETS["tuned_task1_v3"])
-PARAMETER_SETS["paper-real"] = {
-    **copy.deepcopy(PARAMETER_SETS["paper-sim"]),
-    "motion": {"delta_y": 0.02, "pid": {"kp": 2.0, "kd": 5.0, "ki": 5.0}},
-    "emulate": {"theta": 45.0},
-}
+
+
+def parameter_set_path(name: str) -> Path:
+    """The TOML file of the registered set ``name`` (``recipes/<stem>.toml``).
+
+    Raises:
+        ConfigError: ``name`` is not registered.
+    """
+    stem = PARAMETER_SET_FILES.get(name)
+    if stem is None:
+        names = ", ".join(sorted(PARAMETER_SET_FILES))
+        msg = f"--params {name!r}: not a parameter set ({names})"
+        raise ConfigError(msg)
+    return RECIPES_DIR / f"{stem}.toml"
+
+
+@cache  # a recipe looks its set up once per run; the files never change while nrtool runs
+def _read_set(name: str) -> dict[str, Any]:
+    path = parameter_set_path(name)
+    if not path.is_file():
+        msg = (
+            f"--params {name!r}: {path} not found (the parameter sets are the TOML files of "
+            "the recipes/ folder of an nrtool checkout)"
+        )
+        raise ConfigError(msg)
+    return load_toml(path)  # keys and values: validated by resolve_params
+
+
+class _ParameterSets(Mapping[str, dict[str, Any]]):
+    """Read-only view of the registered sets; each lookup returns a fresh deep copy."""
+
+    def __getitem__(self, name: str) -> dict[str, Any]:
+        if name not in PARAMETER_SET_FILES:
+            raise KeyError(name)
+        return copy.deepcopy(_read_set(name))
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(PARAMETER_SET_FILES)
+
+    def __len__(self) -> int:
+        return len(PARAMETER_SET_FILES)
+
+    def __contains__(self, name: object) -> bool:
+        # a name test reads no file (recipes ask it for every params value)
+        return name in PARAMETER_SET_FILES
+
+
+#: Named parameter sets (nested, ``--set`` key layout), read from :data:`RECIPES_DIR`.
+PARAMETER_SETS: Mapping[str, dict[str, Any]] = _ParameterSets()
 
 
 def load_params(spec: str | Path | None) -> dict[str, Any]:
@@ -87,7 +141,7 @@ def load_params(spec: str | Path | None) -> dict[str, Any]:
     """
     text = DEFAULT_PARAMS if spec is None else str(spec)
     if text in PARAMETER_SETS:
-        return copy.deepcopy(PARAMETER_SETS[text])
+        return PARAMETER_SETS[text]
     p = Path(text)
     if p.suffix.lower() == ".toml" or p.exists():
         return load_toml(p)
@@ -100,12 +154,12 @@ class ResolvedParams:
     """The loop config and the feedback config mapping of one run.
 
     Attributes:
-        loop: a :class:`nrtool.sim.loop.LoopConfig`.
-        feedback: a :class:`nrtool.experiments.feedback.FeedbackConfig`.
+        loop: the loop's config.
+        feedback: the feedback's config.
         source: the parameter-set name or file (:data:`DEFAULT_PARAMS` when none was given).
     """
 
-    def __init__(self, loop: Any, feedback: Any, source: str) -> None:
+    def __init__(self, loop: LoopConfig, feedback: FeedbackConfig, source: str) -> None:
         self.loop = loop
         self.feedback = feedback
         self.source = source
@@ -120,17 +174,13 @@ class ResolvedParams:
 
 
 def _split(values: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
-    from nrtool.experiments.feedback import FEEDBACK_KEYS
-
     loop = {k: v for k, v in values.items() if k not in FEEDBACK_KEYS}
     fb = {k: v for k, v in values.items() if k in FEEDBACK_KEYS}
     return loop, fb
 
 
-def _check_emulator(fb: Any) -> None:
+def _check_emulator(fb: FeedbackConfig) -> None:
     """Validate ``emulate.*`` against the method's own config now (fail before any run)."""
-    from nrtool.emulate import EMULATORS
-
     cls = EMULATORS.get(fb.method.strip().lower())
     try:
         build_config(cls.Config, dict(fb.emulate))
@@ -151,9 +201,6 @@ def resolve_params(
         ConfigError: an unknown key or a bad value; the message starts with ``--set`` or
             ``--params`` and names the key.
     """
-    from nrtool.experiments.feedback import FeedbackConfig, split_overrides
-    from nrtool.sim.loop import LoopConfig
-
     base = load_params(params)
     loop_base, fb_base = _split(base)
     loop_ov, fb_ov = split_overrides(list(overrides))
@@ -173,3 +220,12 @@ def resolve_params(
         raise ConfigError(msg) from None
     _check_emulator(fb)
     return ResolvedParams(loop, fb, str(params) if params is not None else DEFAULT_PARAMS)
+
+
+def validate_parameter_sets() -> dict[str, ResolvedParams]:
+    """Resolve every registered set (file present, TOML valid, every key and value accepted).
+
+    Raises:
+        ConfigError: the first set that does not validate (the message names it).
+    """
+    return {name: resolve_params(name) for name in PARAMETER_SETS}

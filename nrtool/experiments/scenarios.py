@@ -39,12 +39,16 @@ import itertools
 import math
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic import Field, ValidationError, model_validator
 
 from nrtool.core.config import StageConfig, load_toml
 from nrtool.errors import ConfigError
+from nrtool.plan.motion import simulate_offline
+
+if TYPE_CHECKING:
+    from nrtool.sim.loop import TrialSpec
 
 __all__ = [
     "BACKGROUNDS_BY_TASK",
@@ -159,8 +163,9 @@ class Scenario(StageConfig):
             parts.append(f"{self.speed} speed")
         return ", ".join(parts)
 
-    def trial_spec(self) -> Any:
+    def trial_spec(self) -> TrialSpec:
         """Resolve to a :class:`nrtool.sim.loop.TrialSpec` (imports pybullet lazily)."""
+        # nrtool.sim imports pybullet: kept out of ``import nrtool.experiments`` (cold start)
         from nrtool.sim.loop import TrialSpec
         from nrtool.sim.scenes import ObstacleMotionSpec, ObstacleSpec, SceneSpec, TableSpec
 
@@ -233,8 +238,6 @@ def _baseline_arrival_s(
 ) -> float:
     """Time at which the offline baseline EE first gets ``ahead`` metres along +x [s]."""
     import numpy as np
-
-    from nrtool.plan.motion import simulate_offline
 
     tr = simulate_offline(start, goal)
     progress = tr.y[:, 0] - start[0]

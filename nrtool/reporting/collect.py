@@ -26,11 +26,14 @@ Columns (:func:`collect_runs`):
 * for the kinds without an option table in the manifest (``compare``, ``methods``): the
   top-level scalars ``input`` and ``calibrate`` of ``metrics.json`` when the options lack them.
 
+Both files are read through their typed documents (:func:`nrtool.core.documents.read_manifest`,
+:func:`nrtool.core.documents.read_document`), so each value comes from a declared field.
 Damaged runs: a run whose ``metrics.json`` or ``manifest.json`` is not valid JSON, not an
-object, or holds a section of the wrong type (``metrics``, ``compute_times``, ``params``,
-``seeds`` not objects) is skipped with a :class:`~nrtool.io._chunks.ReaderWarning` naming the
-file, so one broken run of a sweep does not hide the others; a metric that is a number in other
-runs but not in this one becomes NaN, with a warning naming the file and the key. Missing keys
+object, or holds a field of the wrong type (``metrics``, ``compute_times``, ``params``,
+``seeds`` not objects, a stage time that is not a number …) is skipped with a
+:class:`~nrtool.io._chunks.ReaderWarning` naming the file and the field, so one broken run of a
+sweep does not hide the others; a metric that is a number in other runs but another scalar
+(a string) in this one becomes NaN, with a warning naming the file and the key. Missing keys
 are empty cells. :func:`collect_runs` raises :class:`~nrtool.errors.ReaderError` only when no
 valid run remains (the message counts the skipped ones). :func:`load_run` itself raises the
 ``ReaderError`` of its run.
@@ -41,74 +44,58 @@ owns it; ``design.md`` §2.3).
 
 from __future__ import annotations
 
-import json
 import math
 import warnings
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
+from nrtool.core.documents import (
+    MANIFEST,
+    MANIFEST_FORMAT,
+    METRICS,
+    CompareRunDocument,
+    EmulateRunDocument,
+    JsonScalar,
+    MethodsRunDocument,
+    RunDocument,
+    RunManifest,
+    SnnRunDocument,
+    StageTime,
+    TrialDocument,
+    read_document,
+    read_json,
+    read_manifest,
+)
 from nrtool.errors import ReaderError
 from nrtool.io._chunks import ReaderWarning
 
 __all__ = ["IDENTITY_COLUMNS", "collect_runs", "find_run_dirs", "load_run", "swept_keys"]
 
-MANIFEST = "manifest.json"
-METRICS = "metrics.json"
 IDENTITY_COLUMNS = ("recipe", "recipe_hash", "run_id", "label", "kind", "status", "run_dir")
-#: larger metrics/manifest files are refused unread (nrtool writes a few kB)
-MAX_JSON_BYTES = 64 * 1024**2
+#: the run kinds whose ``metrics.json`` names its input recording
+_WITH_INPUT = (SnnRunDocument, EmulateRunDocument, CompareRunDocument, MethodsRunDocument)
 
 
 def _warn(message: str) -> None:
     warnings.warn(message, ReaderWarning, stacklevel=3)
 
 
-def _read_json(path: Path) -> Any:
-    try:
-        size = path.stat().st_size
-        if size > MAX_JSON_BYTES:
-            msg = f"{path}: {size} bytes, more than {MAX_JSON_BYTES} for a run's JSON file"
-            raise ReaderError(msg)
-        return json.loads(path.read_bytes())
-    except (OSError, ValueError, RecursionError) as err:  # ValueError: JSON and UTF-8 errors
-        msg = f"{path}: cannot read JSON: {err}"
-        raise ReaderError(msg) from err
-
-
-def _read_object(path: Path) -> dict[str, Any]:
-    data = _read_json(path)
-    if not isinstance(data, dict):
-        msg = f"{path}: expected a JSON object, got {type(data).__name__}"
-        raise ReaderError(msg)
-    return data
-
-
-def _section(path: Path, doc: Mapping[str, Any], key: str) -> Mapping[str, Any]:
-    """``doc[key]`` as a mapping ({} when absent or null); another type is a ReaderError."""
-    v = doc.get(key)
-    if v is None:
-        return {}
-    if not isinstance(v, Mapping):
-        msg = f"{path}: {key!r} must be a JSON object, got {type(v).__name__}"
-        raise ReaderError(msg)
-    return v
-
-
 def _scope(directory: Path) -> str | None:
+    """The scope of the run manifest in ``directory`` (None: none there, or not nrtool's)."""
     m = directory / MANIFEST
     if not m.is_file():
         return None
     try:
-        data = _read_json(m)
+        data = read_json(m)
     except ReaderError as err:
         # a damaged run manifest beside metrics.json is reported when that run is loaded
         if not (directory / METRICS).is_file():
             _warn(f"{err}; folder skipped unless it holds runs")
         return None
-    if not isinstance(data, dict) or data.get("format") != "nrtool-run-manifest":
+    if not isinstance(data, dict) or data.get("format") != MANIFEST_FORMAT:
         return None
     return str(data.get("scope"))
 
@@ -141,81 +128,94 @@ def find_run_dirs(paths: Iterable[str | Path]) -> list[Path]:
     return sorted(out)
 
 
-def _scalar(v: Any) -> bool:
-    return v is None or isinstance(v, int | float | str | bool)
-
-
 def load_run(run_dir: Path) -> dict[str, Any]:
     """One tidy row of a run directory (columns in the module docstring).
 
     Unfinished runs (no ``metrics.json``) give a row with their status and no metrics.
 
     Raises:
-        ReaderError: unreadable JSON, or a file or section of the wrong type (names the file).
+        ReaderError: unreadable JSON, or a file or field of the wrong type (names the file).
     """
     return _load_run(run_dir)[0]
 
 
+def _scalars(table: dict[str, Any]) -> dict[str, JsonScalar]:
+    return {k: v for k, v in table.items() if v is None or isinstance(v, int | float | str)}
+
+
+def _identity(run_dir: Path, man: RunManifest | None, doc: RunDocument | None) -> dict[str, Any]:
+    """The identity columns and the seeds of a run."""
+    seeds = man.seeds if man is not None else {}
+    kind = man.kind if man is not None else (doc.run_kind if doc is not None else "unknown")
+    status = "finished" if doc is not None else (man.status if man is not None else "missing")
+    row: dict[str, Any] = {
+        "recipe": man.recipe_name if man is not None else None,
+        "recipe_hash": man.recipe_hash if man is not None else None,
+        "run_id": man.run_id if man is not None else run_dir.name,
+        "label": man.label if man is not None else run_dir.name,
+        "kind": kind,
+        "status": status,
+        "seed": seeds.get("seed", doc.seed if doc is not None else None),
+    }
+    if "weight_seed" in seeds:
+        row["weight_seed"] = seeds["weight_seed"]
+    elif isinstance(doc, SnnRunDocument):
+        row["weight_seed"] = doc.weight_seed
+    if man is not None:
+        p = man.params
+        for part in (p.options, p.values, p.axes):
+            row.update({k: v for k, v in _scalars(part).items() if k != "trial_seed"})
+    return row
+
+
+def _trial_columns(row: dict[str, Any], doc: TrialDocument) -> None:
+    """Scenario, task, feedback and the network's weight seed of a closed-loop trial."""
+    sc = doc.scenario
+    row.setdefault("scenario", sc.id if sc is not None else None)
+    row["task"] = sc.task if sc is not None else None
+    row.setdefault("feedback", doc.feedback)
+    snn = (doc.feedback_config or {}).get("snn")
+    if isinstance(snn, dict) and "weight_seed" not in row:
+        row["weight_seed"] = snn.get("weight_seed")
+
+
+def _time_columns(doc: RunDocument) -> dict[str, Any]:
+    """``time.<stage>.<field>`` and, for trials, ``ptime.<condition>.<stage>.<field>``."""
+    out: dict[str, Any] = {}
+    for stage, t in doc.compute_times.items():
+        if isinstance(t, StageTime):
+            for name in ("mean_s", "total_s", "calls", "share"):
+                if (v := getattr(t, name)) is not None:
+                    out[f"time.{stage}.{name}"] = v
+    if isinstance(doc, TrialDocument):
+        for cond, stages in (doc.perception_times or {}).items():
+            for stage, c in stages.items():
+                for name in ("calls", "mean_s", "std_s"):
+                    if (v := getattr(c, name)) is not None:
+                        out[f"ptime.{cond}.{stage}.{name}"] = v
+    return out
+
+
 def _load_run(run_dir: Path) -> tuple[dict[str, Any], list[str]]:
     """The row and the names of its metric columns."""
-    row: dict[str, Any] = {"run_dir": str(run_dir)}
     mpath, dpath = run_dir / MANIFEST, run_dir / METRICS
-    man: Mapping[str, Any] = _read_object(mpath) if mpath.is_file() else {}
-    finished = dpath.is_file()
-    doc: Mapping[str, Any] = _read_object(dpath) if finished else {}
-    params = _section(mpath, man, "params")
-    seeds = _section(mpath, man, "seeds")
-    metrics = _section(dpath, doc, "metrics")
-    compute = _section(dpath, doc, "compute_times")
-    ptimes = _section(dpath, doc, "perception_times")
-    parts = {part: _section(mpath, params, part) for part in ("options", "values", "axes")}
-    row["recipe"] = man.get("recipe_name") if man else None
-    row["recipe_hash"] = man.get("recipe_hash") if man else None
-    row["run_id"] = man.get("run_id") if man else run_dir.name
-    row["label"] = man.get("label") if man else run_dir.name
-    kind = man.get("kind") if man else None
-    if kind is None:
-        kind = doc.get("kind", "trials" if "scenario" in doc else "unknown")
-    row["kind"] = kind if isinstance(kind, str) else str(kind)
-    row["status"] = "finished" if finished else str(man.get("status", "missing"))
-    row["seed"] = seeds.get("seed", doc.get("seed"))
-    if "weight_seed" in seeds or "weight_seed" in doc:
-        row["weight_seed"] = seeds.get("weight_seed", doc.get("weight_seed"))
-    for part in parts.values():
-        row.update({k: v for k, v in part.items() if _scalar(v) and k != "trial_seed"})
-    if kind == "trials" and doc:
-        sc = doc.get("scenario", {})
-        if isinstance(sc, Mapping):
-            row.setdefault("scenario", sc.get("id"))
-            row["task"] = sc.get("task")
-        row.setdefault("feedback", doc.get("feedback"))
-        fc = doc.get("feedback_config")
-        snn = fc.get("snn") if isinstance(fc, Mapping) else None
-        if isinstance(snn, Mapping) and "weight_seed" not in row:
-            row["weight_seed"] = snn.get("weight_seed")
-    for key in ("input", "calibrate"):
-        if key not in row and doc.get(key) is not None and _scalar(doc.get(key)):
-            row[key] = doc[key]
+    man = read_manifest(mpath) if mpath.is_file() else None
+    doc = read_document(dpath) if dpath.is_file() else None
+    row: dict[str, Any] = {"run_dir": str(run_dir), **_identity(run_dir, man, doc)}
+    if doc is None:
+        return row, []
+    if isinstance(doc, TrialDocument):
+        _trial_columns(row, doc)
+    if isinstance(doc, _WITH_INPUT) and "input" not in row and doc.input is not None:
+        row["input"] = doc.input
+    if isinstance(doc, CompareRunDocument) and "calibrate" not in row and doc.calibrate:
+        row["calibrate"] = doc.calibrate
     metric_keys = []
-    for k, v in metrics.items():
-        if _scalar(v):
-            row[k] = int(v) if isinstance(v, bool) else v
-            metric_keys.append(k)
-    if doc:
-        row["wall_s"] = doc.get("wall_s") if _scalar(doc.get("wall_s")) else None
-    for stage, t in compute.items():
-        if isinstance(t, Mapping):
-            for field in ("mean_s", "total_s", "calls", "share"):
-                if field in t and _scalar(t[field]):
-                    row[f"time.{stage}.{field}"] = t[field]
-    for cond, stages in ptimes.items():
-        if not isinstance(stages, Mapping):
-            continue
-        for stage, t in stages.items():
-            if isinstance(t, Mapping):
-                for field in ("calls", "mean_s", "std_s"):
-                    if _is_number(t.get(field)):
-                        row[f"ptime.{cond}.{stage}.{field}"] = t[field]
+    for k, v in doc.metrics.items():
+        row[k] = int(v) if isinstance(v, bool) else v
+        metric_keys.append(k)
+    row["wall_s"] = doc.wall_s
+    row.update(_time_columns(doc))
     return row, metric_keys
 
 

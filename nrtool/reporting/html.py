@@ -15,10 +15,10 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from html import escape
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-if TYPE_CHECKING:
-    from nrtool.reporting.paper import DisplayTable, PaperReport
+from nrtool.reporting.paper_display import DisplayTable, provenance_lines
+from nrtool.reporting.paper_model import HONEST_PROTOCOL, VERDICTS, PaperReport
 
 __all__ = ["VERDICT_CLASSES", "render_page"]
 
@@ -92,11 +92,9 @@ def render_page(
 
     Args:
         report: the report (manifest, warnings).
-        tables: every table in display form (:func:`nrtool.reporting.paper.display_tables`).
+        tables: every table in display form (:func:`nrtool.reporting.paper_display.display_tables`).
         figures: per table id, the ``(file name, caption)`` of each figure written.
     """
-    from nrtool.reporting.paper import HONEST_PROTOCOL, VERDICTS, provenance_lines
-
     man = report.manifest
     git = man.get("git") or {}
     commit = git.get("commit", "unknown") if isinstance(git, Mapping) else "unknown"

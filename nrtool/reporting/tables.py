@@ -30,7 +30,11 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
+from nrtool.core.seeding import stage_rng
 from nrtool.errors import ConfigError
+from nrtool.metrics.stats import bootstrap_ci, wilson_interval
+from nrtool.reporting.collect import swept_keys
+from nrtool.reporting.numeric import as_floats, finite_mean, finite_std, is_missing
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -114,22 +118,6 @@ def _fb_key(v: Any) -> tuple[int, str]:
     return (FEEDBACK_ORDER.index(s) if s in FEEDBACK_ORDER else len(FEEDBACK_ORDER), s)
 
 
-def _num(series: Any) -> np.ndarray:
-    import pandas as pd
-
-    return np.asarray(pd.to_numeric(series, errors="coerce"), dtype=np.float64)
-
-
-def _mean(x: np.ndarray) -> float:
-    x = x[np.isfinite(x)]
-    return float(x.mean()) if x.size else math.nan
-
-
-def _std(x: np.ndarray) -> float:
-    x = x[np.isfinite(x)]
-    return float(x.std(ddof=1)) if x.size > 1 else math.nan
-
-
 def _fmt(v: float | None, digits: int) -> str:
     return "–" if v is None or not math.isfinite(v) else f"{v:.{digits}f}"
 
@@ -148,8 +136,6 @@ def _require(df: pd.DataFrame, cols: Sequence[str], what: str) -> None:
 
 
 def _extra_keys(df: pd.DataFrame, by: Sequence[str] | None, fixed: Sequence[str]) -> list[str]:
-    from nrtool.reporting.collect import swept_keys
-
     keys = list(by) if by is not None else [k for k in swept_keys(df) if k not in fixed]
     bad = [k for k in keys if k not in df.columns]
     if bad:
@@ -187,9 +173,6 @@ def trial_table(
     """
     import pandas as pd
 
-    from nrtool.core.seeding import stage_rng
-    from nrtool.metrics.stats import bootstrap_ci, wilson_interval
-
     _require(df, ("scenario", "feedback", "S", "T", "l_Y"), "trial")
     df = df[df["kind"] == "trials"] if "kind" in df.columns else df
     extra = _extra_keys(df, by, ("scenario", "feedback", "task"))
@@ -197,17 +180,18 @@ def trial_table(
     # per scenario only
     base = df[df["feedback"] == "none"]
     base_means = {
-        str(s): (_mean(_num(g["T"])), _mean(_num(g["l_Y"]))) for s, g in base.groupby("scenario")
+        str(s): (finite_mean(as_floats(g["T"])), finite_mean(as_floats(g["l_Y"])))
+        for s, g in base.groupby("scenario")
     }
     rng = stage_rng(0, "report", "bootstrap")
     rows: list[dict[str, Any]] = []
 
     def summarise(scenario: str, task: Any, fb: str, keyvals: Sequence[Any], g: Any) -> None:
-        s = _num(g["S"])
+        s = as_floats(g["S"])
         s = s[np.isfinite(s)]
         n, k = int(s.size), int(s.sum())
         lo, hi = wilson_interval(k, n)
-        t, ly = _num(g["T"]), _num(g["l_Y"])
+        t, ly = as_floats(g["T"]), as_floats(g["l_Y"])
         t_ci = (
             bootstrap_ci(t[np.isfinite(t)], rng, n_boot=n_boot)
             if np.isfinite(t).any()
@@ -230,24 +214,26 @@ def trial_table(
                 "S_pct": 100.0 * k / n if n else math.nan,
                 "S_ci95_lo_pct": 100.0 * lo,
                 "S_ci95_hi_pct": 100.0 * hi,
-                "T_s_mean": _mean(t),
-                "T_s_std": _std(t),
+                "T_s_mean": finite_mean(t),
+                "T_s_std": finite_std(t),
                 "T_s_ci95_lo": t_ci[1],
                 "T_s_ci95_hi": t_ci[2],
-                "l_Y_m_mean": _mean(ly),
-                "l_Y_m_std": _std(ly),
+                "l_Y_m_mean": finite_mean(ly),
+                "l_Y_m_std": finite_std(ly),
                 "l_Y_m_ci95_lo": l_ci[1],
                 "l_Y_m_ci95_hi": l_ci[2],
-                "N_collisions_mean": _mean(_num(g["N_collisions"]))
+                "N_collisions_mean": finite_mean(as_floats(g["N_collisions"]))
                 if "N_collisions" in g
                 else math.nan,
-                "d_G_m_mean": _mean(_num(g["d_G"])) if "d_G" in g else math.nan,
-                "speed_mps_mean": _mean(_num(g["speed_mean"])) if "speed_mean" in g else math.nan,
-                "zeta_dot_in_band_pct": 100.0 * _mean(_num(g["zeta_dot_frac_in_band"]))
+                "d_G_m_mean": finite_mean(as_floats(g["d_G"])) if "d_G" in g else math.nan,
+                "speed_mps_mean": finite_mean(as_floats(g["speed_mean"]))
+                if "speed_mean" in g
+                else math.nan,
+                "zeta_dot_in_band_pct": 100.0 * finite_mean(as_floats(g["zeta_dot_frac_in_band"]))
                 if "zeta_dot_frac_in_band" in g
                 else math.nan,
-                "T_ratio": _mean(t) / bm[0] if bm and bm[0] > 0 else math.nan,
-                "l_Y_ratio": _mean(ly) / bm[1] if bm and bm[1] > 0 else math.nan,
+                "T_ratio": finite_mean(t) / bm[0] if bm and bm[0] > 0 else math.nan,
+                "l_Y_ratio": finite_mean(ly) / bm[1] if bm and bm[1] > 0 else math.nan,
             }
         )
         rows.append(row)
@@ -275,7 +261,7 @@ def trial_table(
         {
             "scenario": numeric["scenario"],
             "feedback": numeric["feedback"],
-            **{k: numeric[k].map(lambda v: "–" if _isnan(v) else str(v)) for k in extra},
+            **{k: numeric[k].map(lambda v: "–" if is_missing(v) else str(v)) for k in extra},
             "n": numeric["n"].astype(str),
             "S [%]": [f"{r.S_pct:.0f} ({r.k}/{r.n})" for r in numeric.itertuples()],
             "95 % CI [%]": [
@@ -292,10 +278,6 @@ def trial_table(
         }
     )
     return TableDoc("trials", "Closed-loop trials per scenario and feedback", numeric, disp)
-
-
-def _isnan(v: Any) -> bool:
-    return v is None or (isinstance(v, float) and math.isnan(v))
 
 
 def compute_table(df: pd.DataFrame, by: Sequence[str] | None = None) -> TableDoc:
@@ -323,12 +305,16 @@ def compute_table(df: pd.DataFrame, by: Sequence[str] | None = None) -> TableDoc
     groups = sorted(_groups(df, keys), key=lambda kv: tuple(_fb_key(v) for v in kv[0]))
     for keyvals, g in groups:
         for st in stages:
-            mean_s = _num(g[f"time.{st}.mean_s"])
+            mean_s = as_floats(g[f"time.{st}.mean_s"])
             calls = (
-                _num(g[f"time.{st}.calls"]) if f"time.{st}.calls" in g else np.full(len(g), np.nan)
+                as_floats(g[f"time.{st}.calls"])
+                if f"time.{st}.calls" in g
+                else np.full(len(g), np.nan)
             )
             share = (
-                _num(g[f"time.{st}.share"]) if f"time.{st}.share" in g else np.full(len(g), np.nan)
+                as_floats(g[f"time.{st}.share"])
+                if f"time.{st}.share" in g
+                else np.full(len(g), np.nan)
             )
             if not np.isfinite(calls).any() or np.nansum(calls) == 0:
                 continue
@@ -338,10 +324,10 @@ def compute_table(df: pd.DataFrame, by: Sequence[str] | None = None) -> TableDoc
                 {
                     "stage": st,
                     "runs": int(ok.sum()),
-                    "calls_per_run": _mean(calls[ok]),
-                    "mean_ms": 1e3 * _mean(mean_s[ok]),
-                    "std_ms": 1e3 * _std(mean_s[ok]),
-                    "share_pct": 100.0 * _mean(share[ok]),
+                    "calls_per_run": finite_mean(calls[ok]),
+                    "mean_ms": 1e3 * finite_mean(mean_s[ok]),
+                    "std_ms": 1e3 * finite_std(mean_s[ok]),
+                    "share_pct": 100.0 * finite_mean(share[ok]),
                 }
             )
             rows.append(row)
@@ -385,10 +371,10 @@ def summary_table(df: pd.DataFrame, by: Sequence[str] | None = None) -> TableDoc
         row: dict[str, Any] = dict(zip(keys, keyvals, strict=True))
         row["n"] = len(g)
         for c, _ in metrics:
-            x = _num(g[c])
+            x = as_floats(g[c])
             scale = 100.0 if c in _PERCENT else 1.0
-            row[f"{c}_mean"] = scale * _mean(x)
-            row[f"{c}_std"] = scale * _std(x)
+            row[f"{c}_mean"] = scale * finite_mean(x)
+            row[f"{c}_std"] = scale * finite_std(x)
         rows.append(row)
     numeric = pd.DataFrame(rows)
     disp_cols: dict[str, Any] = {k: numeric[k].astype(str) for k in keys}

@@ -79,8 +79,9 @@ def test_exit_codes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert cli(["report", "table", str(tmp_path / "nope")]) == 1
     assert "no such run directory" in capsys.readouterr().err
     root = fabricate(tmp_path / "runs")
-    assert cli(["report", "table", str(root), "--format", "html"]) == 1
-    assert "--format 'html'" in capsys.readouterr().err
+    assert cli(["report", "table", str(root), "--format", "html"]) == 2  # usage error
+    err = capsys.readouterr().err  # click's usage error names the option and the value
+    assert "'--format'" in err and "'html'" in err
     assert cli(["report", "table", str(root), "--by", "nosuch"]) == 1
     assert "--by nosuch" in capsys.readouterr().err
     assert cli(["report", "table"]) == 2

@@ -162,7 +162,7 @@ def test_report_paper_refuses_bad_input_and_existing_output(
 
 
 # the CLI prints warnings as one line each on stderr (instead of pytest's error filter)
-@pytest.mark.filterwarnings("always::nrtool.reporting.paper.PaperReportWarning")
+@pytest.mark.filterwarnings("always::nrtool.reporting.paper_model.PaperReportWarning")
 def test_report_paper_resolves_recipe_files(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -205,7 +205,7 @@ def test_report_paper_resolves_recipe_files(
     assert "testing.toml: no runs at" in err and "no runs for any of the recipes" in err
 
 
-@pytest.mark.filterwarnings("always::nrtool.reporting.paper.PaperReportWarning")
+@pytest.mark.filterwarnings("always::nrtool.reporting.paper_model.PaperReportWarning")
 def test_a_recipe_whose_inputs_are_missing_is_not_run(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -124,7 +124,7 @@ def test_split_overrides_and_resolve_params():
 
 def test_tuned_recipe_matches_the_registered_set():
     for name in PARAMETER_SETS:
-        if not PARAMETER_SETS[name]:  # default / spec-defaults: the spec's values, no file
+        if not PARAMETER_SETS[name]:  # default / spec-defaults: the spec's values, an empty set
             continue
         recipe = REPO / "recipes" / f"{name}.toml"
         with recipe.open("rb") as fh:

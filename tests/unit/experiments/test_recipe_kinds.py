@@ -193,7 +193,7 @@ def test_compare_expands_and_keys_of_other_methods_are_left_out(
 
 
 def test_default_compare_methods_match_compare_methods_cli() -> None:
-    from nrtool.experiments.compare import DEFAULT_METHODS
+    from nrtool.experiments.compare_core import DEFAULT_METHODS
 
     assert tuple(COMPARE_METHODS) == tuple(DEFAULT_METHODS)
 

@@ -16,7 +16,8 @@ from nrtool.experiments.scenarios import (
     unseen_grid_draw,
     with_obstacles_away,
 )
-from nrtool.experiments.trial import build_trial, perception_call_stats
+from nrtool.experiments.trial import build_trial
+from nrtool.experiments.trial_stats import perception_call_stats
 
 REPO = Path(__file__).resolve().parents[3]
 PAPER = REPO / "recipes" / "paper"

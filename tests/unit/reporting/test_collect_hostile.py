@@ -92,15 +92,41 @@ def test_a_damaged_recipe_manifest_does_not_hide_its_runs(trial_runs: Path) -> N
 def test_a_metric_of_the_wrong_type_becomes_nan(trial_runs: Path) -> None:
     run = _runs(trial_runs)[0]
     doc = json.loads((run / "metrics.json").read_text())
-    doc["metrics"]["T"] = "twelve"
-    doc["compute_times"]["snn"]["mean_s"] = {"nested": 1}
+    doc["metrics"]["T"] = "twelve"  # a scalar: the file is valid, the cell is not a number
     (run / "metrics.json").write_text(json.dumps(doc))
     with pytest.warns(ReaderWarning, match=rf"{run / 'metrics.json'}: metric 'T' is 'twelve'"):
         df = collect_runs([trial_runs])
     row = df[df["run_dir"] == str(run)].iloc[0]
     assert math.isnan(row["T"])
-    assert math.isnan(row["time.snn.mean_s"])
     assert df["T"].dropna().size == len(df) - 1
+
+
+@pytest.mark.parametrize(
+    ("where", "value", "field"),
+    [
+        (("compute_times", "snn", "mean_s"), {"nested": 1}, "compute_times.snn.mean_s"),
+        (("metrics", "T"), [12.0], "metrics.T"),
+        (("seed",), "zero", "seed"),
+        (("perception_times",), {"all": {"snn": {"calls": "many"}}}, "perception_times.all"),
+    ],
+)
+def test_a_field_of_the_wrong_type_names_the_file_and_field(
+    trial_runs: Path, where: tuple[str, ...], value: Any, field: str
+) -> None:
+    run = _runs(trial_runs)[0]
+    path = run / "metrics.json"
+    doc = json.loads(path.read_text())
+    node = doc
+    for key in where[:-1]:
+        node = node[key]
+    node[where[-1]] = value
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ReaderError, match=rf"^{path}: '{field}[.a-z_]*'") as exc:
+        load_run(run)
+    assert "\n" not in str(exc.value)
+    with pytest.warns(ReaderWarning, match=rf"^{path}: '{field}.*run skipped"):
+        df = collect_runs([trial_runs])
+    assert str(run) not in set(df["run_dir"])
 
 
 def test_missing_keys_give_empty_cells(tmp_path: Path) -> None:

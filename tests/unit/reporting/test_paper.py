@@ -12,19 +12,11 @@ import pytest
 
 from nrtool.errors import ConfigError, ReaderError, WriterError
 from nrtool.metrics.stats import bootstrap_ci, wilson_interval
-from nrtool.reporting.paper import (
-    TABLE_IDS,
-    PaperReportWarning,
-    bootstrap_mean_ci,
-    build_paper_report,
-    pooled_mean_std,
-    table_id_of,
-    to_latex,
-    to_markdown,
-    verdict,
-    wilson_pct,
-    write_paper_report,
-)
+from nrtool.reporting.paper import build_paper_report, write_paper_report
+from nrtool.reporting.paper_display import to_latex, to_markdown
+from nrtool.reporting.paper_model import TABLE_IDS, PaperReportWarning
+from nrtool.reporting.paper_sources import table_id_of
+from nrtool.reporting.paper_stats import bootstrap_mean_ci, pooled_mean_std, verdict, wilson_pct
 from nrtool.reporting.paper_values import PAPER_TESTING, PaperValue, paper_value
 
 ENV = {
@@ -683,7 +675,7 @@ def test_same_input_same_results(testing_dir: Path, tmp_path: Path) -> None:
 
 def test_trajectory_and_scatter_figures(tmp_path: Path) -> None:
     from nrtool.core.trajectory import Trajectory
-    from nrtool.experiments.trial import read_perception_h5, read_trajectory_h5, write_trajectory_h5
+    from nrtool.io.trajectory_h5 import read_perception_h5, read_trajectory_h5, write_trajectory_h5
 
     runs = make_testing_runs({"12": ([0], [1]), "17": ([0], [1])})
     for r in runs:

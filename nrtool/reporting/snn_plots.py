@@ -1,4 +1,4 @@
-"""Figures of ``nrtool snn --plot`` (matplotlib, imported lazily; no pyplot global state).
+"""Figures of ``nrtool snn --plot`` (no pyplot global state; basics: :mod:`nrtool.reporting.plots`).
 
 * :func:`raster_figure`: output spike raster with the t_act line and spike counts per output
   neuron, neurons indexed row-major on a shared y axis (the paper's Appendix F panels);
@@ -7,20 +7,19 @@
 * :func:`compute_time_figure`: compute time per presentation against input events;
 * :func:`phi_figure`: φ̃ (u, v) per presentation.
 
-Every function returns a :class:`matplotlib.figure.Figure` built on the Agg canvas, so it works
-headless; :func:`save` writes it.
+Every function returns a :class:`matplotlib.figure.Figure` (:func:`nrtool.reporting.plots
+.new_figure`), so it works headless; :func:`save` writes it through a temporary name.
 """
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
-from nrtool.errors import WriterError
+from nrtool.reporting.plots import new_figure, save_figure
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -34,32 +33,14 @@ __all__ = [
 ]
 
 
-def _figure(w: float, h: float) -> Figure:
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(w, h), layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
-
 def save(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
-    """Write ``fig`` to ``path`` (format from the suffix), under a temporary name first.
+    """Write ``fig`` to ``path`` (format from the suffix, PNG without one), atomically.
 
     Raises:
-        WriterError: the file cannot be written (names ``path``; the partial file is removed).
+        WriterError: the file cannot be written (names ``path``; an existing one is kept).
     """
     p = Path(path)
-    tmp = p.with_name(f".{p.stem}.{os.getpid()}.partial{p.suffix}")
-    try:
-        p.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(tmp, dpi=dpi, format=p.suffix.lstrip(".") or "png")
-        tmp.replace(p)
-    except OSError as err:
-        tmp.unlink(missing_ok=True)
-        msg = f"{p}: cannot write the figure: {err.strerror or err}"
-        raise WriterError(msg) from err
-    return p
+    return save_figure(fig, p, dpi=dpi, fmt=p.suffix.lstrip(".") or "png")
 
 
 def raster_figure(
@@ -81,7 +62,7 @@ def raster_figure(
         r = r[:, None]
     t_, c, h, w = r.shape
     flat = r.transpose(0, 2, 3, 1).reshape(t_, h * w * c)  # row-major neuron index
-    fig = _figure(8.0, 6.0)
+    fig = new_figure((8.0, 6.0))
     ax, axc = fig.subplots(1, 2, sharey=True, width_ratios=[3, 1])
     steps, neurons = np.nonzero(flat)
     ax.scatter((steps + 1) * dt_ms, neurons, s=30, marker="|", color="black", linewidths=1.2)
@@ -120,7 +101,7 @@ def potential_field_figure(
     """
     a = np.asarray(activation, np.float64)
     h, w = a.shape
-    fig = _figure(7.0, 5.5)
+    fig = new_figure((7.0, 5.5))
     ax = fig.subplots()
     im = ax.imshow(a, cmap="gray", vmin=0.0, vmax=1.0, origin="upper")
     fig.colorbar(im, ax=ax, label="activation", shrink=0.8)
@@ -155,7 +136,7 @@ def compute_time_figure(
     n_events: NDArray[np.int64], compute_ms: NDArray[np.float64], title: str = ""
 ) -> Figure:
     """Compute time per presentation against the number of input events (scatter)."""
-    fig = _figure(6.0, 4.0)
+    fig = new_figure((6.0, 4.0))
     ax = fig.subplots()
     ax.scatter(np.asarray(n_events), np.asarray(compute_ms), s=12)
     ax.set_xlabel("input events per presentation (event pixels of the SNN input image)")
@@ -168,7 +149,7 @@ def compute_time_figure(
 
 def phi_figure(t_s: NDArray[np.float64], phi_img: NDArray[np.float64], title: str = "") -> Figure:
     """φ̃ components u (right) and v (down) per presentation."""
-    fig = _figure(7.0, 3.5)
+    fig = new_figure((7.0, 3.5))
     ax = fig.subplots()
     p = np.asarray(phi_img, np.float64).reshape(-1, 2)
     ax.plot(t_s, p[:, 0], ".-", label="u (image right)")
