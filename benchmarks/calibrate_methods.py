@@ -5,8 +5,8 @@ nrtool's rule: on the camera frames of one closed-loop trial of **tuning** scena
 feedback, the validated set ``paper-sim``, seed 0; never a testing scenario), each method's θ is
 the one whose **SNN input** — the event images after paper-sim's erosion and resize, summed as
 active input pixels over all consecutive frame pairs — matches M1's at the set's θ
-(:func:`nrtool.experiments.compare.calibrate_theta`: bisection within
-:data:`nrtool.experiments.compare.THETA_RANGES`). Matching what reaches the network, not the raw
+(:func:`nrtool.experiments.calibration.calibrate_theta`: bisection within each method's
+declared ``capabilities.theta`` range). Matching what reaches the network, not the raw
 event count, is the point: blurred (M2) or log (M3, M4) images keep different shares of their
 events through the erosion, and the closed loop only ever sees what is left. The raw event
 counts at the chosen θ are printed too. Run::
@@ -23,17 +23,23 @@ import sys
 
 import numpy as np
 
-from nrtool.experiments.compare import calibrate_theta, emulate_intervals
+from nrtool.core.frames import FrameStream
+from nrtool.experiments.calibration import calibrate_theta
+from nrtool.experiments.compare_intervals import emulate_intervals
 from nrtool.experiments.params import resolve_params
 from nrtool.io import open_recording
+from nrtool.snn.config import SnnConfig
 from nrtool.snn.runner import preprocess
 
 
-def snn_input_pixels(frames: object, method: str, theta: float, snn_cfg: object) -> tuple[int, int]:
+def snn_input_pixels(
+    frames: FrameStream, method: str, theta: float, snn_cfg: SnnConfig
+) -> tuple[int, int]:
     """(active SNN input pixels, raw events) of ``method`` at ``theta`` over every frame pair."""
-    run = emulate_intervals(frames, method, {"theta": theta})  # type: ignore[arg-type]
-    images = run.labels()
-    px = sum(int(np.count_nonzero(preprocess(im, snn_cfg))) for im in images)  # type: ignore[arg-type]
+    run = emulate_intervals(frames, method, {"theta": theta})
+    px = 0
+    for im in run.labels():
+        px += int(np.count_nonzero(preprocess(im, snn_cfg)))
     return px, run.total_events
 
 
@@ -47,8 +53,12 @@ def main(path: str) -> None:
     target, events = snn_input_pixels(frames, "m1", theta_m1, snn_cfg)
     print(f"{len(frames)} frames; M1 θ={theta_m1:g}: {target} SNN input pixels ({events} events)")
     for method in ("m2", "m3", "m4", "m5", "dvs"):
+
+        def pixels(th: float, m: str = method) -> int:
+            return snn_input_pixels(frames, m, th, snn_cfg)[0]
+
         cal = calibrate_theta(
-            lambda th, m=method: snn_input_pixels(frames, m, th, snn_cfg)[0],
+            pixels,
             method,
             float(target),
             stat="active",

@@ -23,6 +23,8 @@ from typing import IO, Annotated
 import typer
 
 from nrtool import __version__
+from nrtool.cli import bench, compare, emulate, ingest, report, run, sim, snn
+from nrtool.cli._options import print_error
 from nrtool.errors import NrtoolError
 
 __all__ = ["app", "app_for", "main"]
@@ -68,8 +70,6 @@ def _root(
 
 def _register() -> None:
     # Each command group lives in its own module and adds itself here.
-    from nrtool.cli import bench, compare, emulate, ingest, report, run, sim, snn
-
     for mod in (emulate, compare, ingest, snn, sim, run, report, bench):
         mod.register(app)
 
@@ -105,12 +105,6 @@ def app_for(args: list[str]) -> typer.Typer:
     sub.registered_commands = commands
     sub.registered_groups = groups
     return sub
-
-
-def _fail(message: str) -> None:
-    from nrtool.cli._options import print_error
-
-    print_error(message)
 
 
 def format_warning(message: Warning | str, category: type[Warning]) -> str:
@@ -164,13 +158,13 @@ def main(argv: list[str] | None = None, *, root: typer.Typer | None = None) -> N
     except NrtoolError as err:
         if debug:
             raise
-        _fail(str(err))
+        print_error(str(err))
         sys.exit(1)
     except (OSError, MemoryError) as err:
         if debug:
             raise
-        _fail(_os_error_line(err))
+        print_error(_os_error_line(err))
         sys.exit(1)
     except KeyboardInterrupt:
-        _fail("interrupted")
+        print_error("interrupted")
         sys.exit(130)

@@ -28,22 +28,27 @@ __all__ = [
     "MAX_SIDE",
     "MIN_FPS",
     "SEED_MAX",
+    "WINDOW_ORIGIN",
     "CliUsageError",
     "Compression",
     "CompressionOpt",
     "ForceOpt",
     "JsonOpt",
     "OutOpt",
+    "QuietOpt",
     "SeedOpt",
-    "SetOpt",
     "StartOpt",
     "StopOpt",
+    "check_window",
     "console",
+    "echo_json",
     "err_console",
     "float_range",
     "int_range",
     "print_error",
     "progress",
+    "set_help",
+    "set_option",
     "size_check",
 ]
 
@@ -190,14 +195,21 @@ ForceOpt = Annotated[
     ),
 ]
 
-SetOpt = Annotated[
-    list[str] | None,
-    typer.Option(
-        "--set",
-        help="Override a config value, dotted KEY=VALUE (repeatable), e.g. --set theta=30.",
-        show_default=False,
-    ),
-]
+
+def set_help(example: str, what: str = "a config value") -> str:
+    """Help text of a command's ``--set``, with an example key that exists for that command."""
+    return f"Override {what}, dotted KEY=VALUE (repeatable), e.g. --set {example}."
+
+
+def set_option(example: str, what: str) -> Any:
+    """Return the ``--set`` option of one command, for ``Annotated[list[str] | None, …]``.
+
+    Each command names its own example key (``tests/integration/test_cli_conventions.py``
+    applies every example to its command).
+    """
+    return typer.Option("--set", help=set_help(example, what), show_default=False)
+
+
 SeedOpt = Annotated[
     int,
     typer.Option(
@@ -206,12 +218,16 @@ SeedOpt = Annotated[
         callback=int_range("--seed", 0, SEED_MAX),
     ),
 ]
-JsonOpt = Annotated[bool, typer.Option("--json", help="Print machine-readable JSON.")]
+JsonOpt = Annotated[
+    bool, typer.Option("--json", help="Print the result as machine-readable JSON on stdout.")
+]
+#: what ``--start``/``--stop`` count from, in every command that takes them
+WINDOW_ORIGIN = "seconds from the recording's first timestamp (its earliest event or frame)"
 StartOpt = Annotated[
     float | None,
     typer.Option(
         "--start",
-        help="Start, seconds from the first frame (>= 0).",
+        help=f"Window start, {WINDOW_ORIGIN}; >= 0.",
         show_default=False,
         callback=float_range("--start", 0.0, unit="s"),
     ),
@@ -220,11 +236,30 @@ StopOpt = Annotated[
     float | None,
     typer.Option(
         "--stop",
-        help="Stop (exclusive), seconds from the first frame (> 0).",
+        help=f"Window stop (exclusive), {WINDOW_ORIGIN}; > 0, after --start.",
         show_default=False,
         callback=float_range("--stop", 0.0, lo_open=True, unit="s"),
     ),
 ]
+QuietOpt = Annotated[
+    bool, typer.Option("--quiet", "-q", help="No progress bar (none either when not a TTY).")
+]
+
+
+def check_window(start: float | None, stop: float | None) -> None:
+    """Refuse ``--stop`` at or before ``--start`` (a usage error, before any input is read)."""
+    if start is not None and stop is not None and stop <= start:
+        msg = f"--stop {stop:g}: expected a time after --start {start:g} s"
+        raise CliUsageError(msg)
+
+
+def echo_json(obj: object, *, indent: int | None = None) -> None:
+    """Print ``obj`` as JSON on stdout (``--json``), keys in insertion order."""
+    import json
+
+    typer.echo(json.dumps(obj, indent=indent))
+
+
 OutOpt = Annotated[Path, typer.Option("-o", "--output", help="Output file.")]
 
 
@@ -257,7 +292,11 @@ def err_console() -> Console:
 
 @contextmanager
 def progress(*, transient: bool = False, disable: bool = False) -> Iterator[Progress]:
-    """Yield a rich progress bar on stderr with rate and remaining time."""
+    """Yield a rich progress bar on stderr with rate and remaining time.
+
+    The bar is off (``disable``) with ``--quiet`` and when stderr is not a terminal: a log or a
+    pipe gets no bar lines.
+    """
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
@@ -267,14 +306,15 @@ def progress(*, transient: bool = False, disable: bool = False) -> Iterator[Prog
         TimeRemainingColumn,
     )
 
+    err = err_console()
     with Progress(
         TextColumn("[bold]{task.description}"),
         BarColumn(),
         MofNCompleteColumn(),
         TimeElapsedColumn(),
         TimeRemainingColumn(),
-        console=err_console(),
+        console=err,
         transient=transient,
-        disable=disable,
+        disable=disable or not err.is_terminal,
     ) as bar:
         yield bar

@@ -43,7 +43,7 @@ class Out:
 
 
 def _kind(mode: int) -> str:
-    from nrtool.io.detect import non_regular_kind
+    from nrtool.io.sniff import non_regular_kind
 
     return non_regular_kind(mode) or "not a regular file"
 

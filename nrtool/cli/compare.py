@@ -8,21 +8,38 @@ from typing import Annotated, Any
 
 import typer
 
+from nrtool.cli._choices import (
+    EMULATION_METHODS,
+    Calibrate,
+    ReaderFormatOpt,
+    emulator_registry,
+    reader_registry,
+    registry_choice,
+    registry_list,
+)
 from nrtool.cli._options import (
     MAX_SIDE,
     JsonOpt,
     SeedOpt,
-    SetOpt,
     StartOpt,
     StopOpt,
+    check_window,
     console,
     err_console,
     float_range,
     int_range,
+    set_option,
     size_check,
 )
+from nrtool.cli._paths import Out, check_paths
+from nrtool.core.geometry import parse_size
+from nrtool.errors import WriterError
 
 __all__ = ["register"]
+
+CompareSetOpt = Annotated[
+    list[str] | None, set_option("m1.theta=30", "a parameter of one method, METHOD.KEY=VALUE")
+]
 
 
 def compare_cmd(
@@ -40,7 +57,13 @@ def compare_cmd(
         typer.Option("-o", "--output", help="Result folder (created).", show_default=False),
     ],
     methods: Annotated[
-        str, typer.Option("--methods", help="Comma-separated emulators to compare.")
+        str,
+        typer.Option(
+            "--methods",
+            help=f"Comma-separated emulators to compare ({', '.join(EMULATION_METHODS)} or "
+            "plugins' names).",
+            callback=registry_list("--methods", emulator_registry),
+        ),
     ] = "m1,m2,m3,m4,m5,dvs",
     reference: Annotated[
         Path | None,
@@ -51,13 +74,14 @@ def compare_cmd(
         ),
     ] = None,
     calibrate: Annotated[
-        str,
+        Calibrate,
         typer.Option(
             "--calibrate",
             help="none; rate: per-method θ so that the event count matches the reference (or "
             "--target-rate); active: so that the number of active pixels matches.",
+            case_sensitive=False,
         ),
-    ] = "none",
+    ] = Calibrate.none,
     target_rate: Annotated[
         float | None,
         typer.Option(
@@ -88,8 +112,19 @@ def compare_cmd(
     ] = 1,
     start: StartOpt = None,
     stop: StopOpt = None,
-    set_: SetOpt = None,
+    set_: CompareSetOpt = None,
     seed: SeedOpt = 0,
+    fmt: ReaderFormatOpt = None,
+    ref_fmt: Annotated[
+        str | None,
+        typer.Option(
+            "--reference-format",
+            metavar="READER",
+            help="Reader of the --reference recording, skipping detection (as --format).",
+            show_default=False,
+            callback=registry_choice("--reference-format", reader_registry),
+        ),
+    ] = None,
     tolerance: Annotated[
         float,
         typer.Option(
@@ -112,19 +147,17 @@ def compare_cmd(
     correlation of per-pixel net polarity, IoU / precision / recall of active pixels, polarity
     agreement and the event-count ratio; a pairwise agreement matrix between methods. Writes
     summary.json, per_interval.csv and figures into the output folder. --set takes
-    METHOD.KEY=VALUE, e.g. --set m1.theta=30. The output folder must not hold the input.
+    METHOD.KEY=VALUE, e.g. --set m1.theta=30. --start and --stop count seconds from the
+    recording's first timestamp. The output folder must not hold the input.
     """
-    from nrtool.cli._paths import Out, check_paths
-    from nrtool.core.geometry import parse_size
-    from nrtool.errors import ConfigError
     from nrtool.experiments.compare import (
-        CALIBRATE_MODES,
         compare_methods,
         result_files,
         summary_json,
         write_results,
     )
 
+    check_window(start, stop)
     # The folder's own rule (below): its result files are replaced only with --force.
     check_paths(
         {"INPUT": input_path, "--reference": reference},
@@ -132,13 +165,8 @@ def compare_cmd(
         force=None,
     )
     out_size = parse_size(size) if size is not None else None  # checked by size_check
-    if calibrate not in CALIBRATE_MODES:
-        msg = f"--calibrate: expected one of {', '.join(CALIBRATE_MODES)}, got {calibrate!r}"
-        raise ConfigError(msg)
     if not force:
         # Refuse before any work: an existing result is never replaced silently.
-        from nrtool.errors import WriterError
-
         existing = [p.name for p in result_files(output) if p.exists()]
         if existing:
             msg = f"{output}: {', '.join(existing)} already exist; use --force to overwrite"
@@ -154,7 +182,7 @@ def compare_cmd(
         input_path,
         reference_path=reference,
         methods=names,
-        calibrate=calibrate,
+        calibrate=calibrate.value,
         target_rate=target_rate,
         size=out_size,
         pool=pool,
@@ -164,6 +192,8 @@ def compare_cmd(
         seed=seed,
         tolerance=tolerance,
         on_method=progress,
+        format=fmt,
+        reference_format=ref_fmt,
     )
     written = write_results(result, output, force=force, figures=not no_figures)
     if json_:

@@ -4,10 +4,17 @@ from __future__ import annotations
 
 from contextlib import ExitStack
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
+from nrtool.cli._choices import (
+    EMULATION_METHODS,
+    ReaderFormatOpt,
+    ResizeMode,
+    emulator_registry,
+    registry_choice,
+)
 from nrtool.cli._options import (
     MAX_ERODE,
     MAX_FPS,
@@ -15,23 +22,35 @@ from nrtool.cli._options import (
     Compression,
     CompressionOpt,
     ForceOpt,
+    JsonOpt,
+    QuietOpt,
     SeedOpt,
-    SetOpt,
     StartOpt,
     StopOpt,
+    check_window,
     console,
+    echo_json,
     float_range,
     int_range,
     progress,
+    set_option,
     size_check,
 )
+from nrtool.cli._paths import Out, check_paths
+from nrtool.core.geometry import parse_size
 
 if TYPE_CHECKING:
     from rich.progress import Progress, TaskID
 
-__all__ = ["register"]
+    from nrtool.emulate.job import EmulationSummary
 
-_METHODS = "m0, m1, m2, m3, m4, m5, dvs"
+__all__ = ["register", "summary_json"]
+
+_METHODS = ", ".join(EMULATION_METHODS)
+
+EmulateSetOpt = Annotated[
+    list[str] | None, set_option("theta=30", "a parameter of the method's config (as --theta)")
+]
 
 
 def emulate_cmd(
@@ -52,9 +71,10 @@ def emulate_cmd(
         typer.Option(
             "--method",
             "-m",
-            help=f"Emulation method ({_METHODS}; case-insensitive). Default: the --config "
-            "file's method, else m1.",
+            help=f"Emulation method ({_METHODS} or a plugin's name; case-insensitive). "
+            "Default: the --config file's method, else m1.",
             show_default=False,
+            callback=registry_choice("--method", emulator_registry),
         ),
     ] = None,
     config: Annotated[
@@ -98,8 +118,13 @@ def emulate_cmd(
         ),
     ] = None,
     resize: Annotated[
-        str, typer.Option("--resize", help="Resize rule: max (OR-pooling), nearest, linear_label.")
-    ] = "max",
+        ResizeMode,
+        typer.Option(
+            "--resize",
+            help="Resize rule: max (OR-pooling), nearest or linear_label.",
+            case_sensitive=False,
+        ),
+    ] = ResizeMode.max,
     start: StartOpt = None,
     stop: StopOpt = None,
     fps: Annotated[
@@ -113,8 +138,9 @@ def emulate_cmd(
             callback=float_range("--fps", MIN_FPS, MAX_FPS, unit="frames/s"),
         ),
     ] = None,
+    fmt: ReaderFormatOpt = None,
     seed: SeedOpt = 0,
-    set_: SetOpt = None,
+    set_: EmulateSetOpt = None,
     preview: Annotated[
         Path | None,
         typer.Option(
@@ -132,7 +158,8 @@ def emulate_cmd(
     ] = None,
     compression: CompressionOpt = Compression.blosc_lz4,
     force: ForceOpt = False,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    quiet: QuietOpt = False,
+    as_json: JsonOpt = False,
 ) -> None:
     """Emulate event-camera output from frames and write nrtool HDF5 events.
 
@@ -140,13 +167,12 @@ def emulate_cmd(
     interpolates timestamps between frames. Every parameter is stored in the file's attributes.
     With --config, the method and parameters come from a recipe file; the command line wins.
     Outputs never replace the input or each other; an existing output (or event images in the
-    --images folder) is replaced only with --force, once the new one is complete.
+    --images folder) is replaced only with --force, once the new one is complete. --start and
+    --stop count seconds from the recording's first timestamp.
     """
-    from nrtool.cli._paths import Out, check_paths
-    from nrtool.core.geometry import parse_size
     from nrtool.emulate.job import emulate_file, load_emulate_recipe, resolve_recipe
-    from nrtool.errors import ConfigError
 
+    check_window(start, stop)
     check_paths(
         {"INPUT": input_path, "--config": config},
         [
@@ -160,9 +186,6 @@ def emulate_cmd(
     method, params = resolve_recipe(recipe, method)
 
     out_size = parse_size(size) if size is not None else None  # checked by size_check
-    if resize not in ("max", "nearest", "linear_label"):
-        msg = f"--resize: expected max, nearest or linear_label, got {resize!r}"
-        raise ConfigError(msg)
     overrides = ([f"theta={theta!r}"] if theta is not None else []) + list(set_ or [])
     with ExitStack() as stack:
         bar_task: list[tuple[Progress, TaskID]] = []
@@ -184,10 +207,11 @@ def emulate_cmd(
             overrides=overrides,
             erosion=erosion,
             size=out_size,
-            resize_mode=resize,  # type: ignore[arg-type]
+            resize_mode=resize.value,
             start_s=start,
             stop_s=stop,
             fps=fps,
+            format=fmt,
             seed=seed,
             preview=preview,
             images_dir=images,
@@ -196,6 +220,9 @@ def emulate_cmd(
             compression=compression.value,
             overwrite=force,
         )
+    if as_json:
+        echo_json(summary_json(summary))
+        return
     s = summary
     con = console()
     con.print(
@@ -216,6 +243,26 @@ def emulate_cmd(
         con.print(f"preview: {s.preview}", highlight=False, soft_wrap=True)
     if s.images_dir is not None:
         con.print(f"images: {s.images_dir}", highlight=False, soft_wrap=True)
+
+
+def summary_json(s: EmulationSummary) -> dict[str, Any]:
+    """``emulate --json``: the summary as JSON values (paths as strings, sizes as [w, h])."""
+    return {
+        "output": str(s.output),
+        "method": s.method,
+        "n_frames": s.n_frames,
+        "n_images": s.n_images,
+        "n_events": s.n_events,
+        "n_on": s.n_on,
+        "n_off": s.n_off,
+        "duration_s": s.duration_s,
+        "events_per_s": s.events_per_s,
+        "wall_s": s.wall_s,
+        "input_size": [s.input_size.width, s.input_size.height],
+        "output_size": [s.output_size.width, s.output_size.height],
+        "preview": None if s.preview is None else str(s.preview),
+        "images_dir": None if s.images_dir is None else str(s.images_dir),
+    }
 
 
 def register(app: typer.Typer) -> None:

@@ -12,19 +12,28 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
+from nrtool.cli._choices import ReaderFormatOpt
 from nrtool.cli._options import (
     Compression,
     CompressionOpt,
     ForceOpt,
     JsonOpt,
+    QuietOpt,
+    StartOpt,
+    StopOpt,
+    check_window,
     console,
+    echo_json,
     err_console,
-    float_range,
     progress,
 )
+from nrtool.cli._paths import Out, check_paths
 
 if TYPE_CHECKING:
     from nrtool.io.base import StreamInfo
+    from nrtool.io.convert import ConvertResult
+
+__all__ = ["convert_json", "register"]
 
 PathArg = Annotated[Path, typer.Argument(help="Recording: a file or a folder (ROS2 bag, ECD, …).")]
 StreamOpt = Annotated[
@@ -67,25 +76,25 @@ def _row(s: StreamInfo) -> list[str]:
 
 def inspect_cmd(
     path: PathArg,
+    fmt: ReaderFormatOpt = None,
     as_json: JsonOpt = False,
     quick: Annotated[
         bool, typer.Option("--quick", help="Metadata only: skip the pass that counts events.")
     ] = False,
 ) -> None:
     """List the streams (topics) of a recording: type, count, size, time range, rate, ON/OFF."""
-    from nrtool.cli._paths import check_paths
     from nrtool.io import open_recording
     from nrtool.io.convert import summarize
 
     check_paths({"PATH": path}, [], force=None)  # a FIFO or device would block the reader
 
-    with open_recording(path) as rec:
+    with open_recording(path, format=fmt) as rec:
         streams = summarize(rec, full=not quick)
-        fmt = rec.format
+        rec_format = rec.format
     if as_json:
         obj: dict[str, Any] = {
             "path": str(path),
-            "format": fmt,
+            "format": rec_format,
             "streams": [{**s.to_json(), **_json_extra(s)} for s in streams],
         }
         typer.echo(json.dumps(obj))
@@ -96,7 +105,7 @@ def inspect_cmd(
     out = console()
     if not out.is_terminal:
         out = Console(width=200)  # pipes and logs: never truncate the figures
-    table = Table(title=f"{path} ({fmt})")
+    table = Table(title=f"{path} ({rec_format})")
     for col, just in (
         ("stream", "left"),
         ("kind", "left"),
@@ -138,38 +147,27 @@ def convert_cmd(
         Path, typer.Option("-o", "--output", help="Output: .h5/.hdf5 (nrtool), .aedat4 or .mcap.")
     ],
     stream: StreamOpt = None,
-    start: Annotated[
-        float | None,
-        typer.Option(
-            "--start",
-            help="Window start, seconds from the recording start (>= 0).",
-            callback=float_range("--start", 0.0, unit="s"),
-        ),
-    ] = None,
-    stop: Annotated[
-        float | None,
-        typer.Option(
-            "--stop",
-            help="Window stop (exclusive), seconds from the recording start (> 0).",
-            callback=float_range("--stop", 0.0, lo_open=True, unit="s"),
-        ),
-    ] = None,
+    start: StartOpt = None,
+    stop: StopOpt = None,
+    fmt: ReaderFormatOpt = None,
     no_frames: Annotated[
         bool, typer.Option("--no-frames", help="Convert the events only.")
     ] = False,
     compression: CompressionOpt = Compression.blosc_lz4,
     force: ForceOpt = False,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    quiet: QuietOpt = False,
+    as_json: JsonOpt = False,
 ) -> None:
     """Convert a recording (streamed) into nrtool HDF5, AEDAT 4 or MCAP (ROS2 dvs_msgs).
 
-    --start/--stop are seconds relative to the recording start (its earliest timestamp).
+    --start/--stop count seconds from the recording's first timestamp (its earliest event or
+    frame, whatever --stream and --no-frames select).
     The output never replaces the input; an existing output is replaced only with --force,
     once the new one is complete. --compression applies to HDF5 outputs.
     """
-    from nrtool.cli._paths import Out, check_paths
     from nrtool.io.convert import convert
 
+    check_window(start, stop)
     check_paths({"SRC": src}, [Out("-o", output)], force=force)
 
     with progress(transient=True, disable=quiet) as bar:
@@ -183,13 +181,31 @@ def convert_cmd(
             frames=not no_frames,
             on_events=lambda n: bar.advance(task, n),
             compression=compression.value,
+            format=fmt,
         )
+    if as_json:
+        echo_json(convert_json(res))
+        return
     parts = [f"{res.n_events:,} events" + (f" ({res.events_stream})" if res.events_stream else "")]
     if res.frames_stream is not None:
         parts.append(f"{res.n_frames:,} frames ({res.frames_stream})")
     err_console().print(
         f"wrote {res.path} [{res.format}]: " + ", ".join(parts), markup=False, highlight=False
     )
+
+
+def convert_json(res: ConvertResult) -> dict[str, Any]:
+    """``convert --json``: what was written (the window in µs of the source clock)."""
+    return {
+        "output": str(res.path),
+        "format": res.format,
+        "events_stream": res.events_stream,
+        "frames_stream": res.frames_stream,
+        "n_events": res.n_events,
+        "n_frames": res.n_frames,
+        "start_us": res.start_us,
+        "stop_us": res.stop_us,
+    }
 
 
 def register(app: typer.Typer) -> None:

@@ -5,17 +5,21 @@ from __future__ import annotations
 import contextlib
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from nrtool.cli._options import ForceOpt, console
+from nrtool.cli._choices import TableFormat, TableKind
+from nrtool.cli._options import ForceOpt, JsonOpt, console, echo_json
+from nrtool.cli._paths import Out, check_paths
+from nrtool.errors import ConfigError, ReaderError, RecipeError
 
 if TYPE_CHECKING:
     import pandas as pd
     from matplotlib.figure import Figure
 
-    from nrtool.reporting.paper import PaperReport
+    from nrtool.reporting.paper_model import PaperReport
+    from nrtool.reporting.tables import TableDoc
 
 __all__ = ["register"]
 
@@ -36,7 +40,6 @@ ByOpt = Annotated[
         show_default=False,
     ),
 ]
-_TABLES = ("auto", "trials", "compute", "summary")
 #: the figures ``report plot`` writes (``--force`` replaces existing ones)
 FIGURES = ("success_rate.png", "T_l_Y.png", "compute_times.png", "*_vs_*.png")
 
@@ -45,18 +48,13 @@ def _inputs(run_dirs: list[Path]) -> dict[str, Path | None]:
     return {f"RUN_DIR {k + 1}": p for k, p in enumerate(run_dirs)}
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_text(text)
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)
+def _write_text(path: Path, text: str) -> None:
+    from nrtool.core.atomic import write_atomic  # shutil & co.: not at `nrtool --help`
+
+    write_atomic(path, lambda fh: fh.write(text.encode()))
 
 
-def _tables(df: pd.DataFrame, which: str, by: list[str] | None) -> list:  # type: ignore[type-arg]
-    from nrtool.errors import ConfigError
+def _tables(df: pd.DataFrame, which: TableKind, by: list[str] | None) -> list[TableDoc]:
     from nrtool.reporting import tables as tb
 
     if which == "auto":
@@ -70,15 +68,34 @@ def _tables(df: pd.DataFrame, which: str, by: list[str] | None) -> list:  # type
         return [tb.trial_table(df, by)]
     if which == "compute":
         return [tb.compute_table(df, by)]
-    if which == "summary":
-        return [tb.summary_table(df, by)]
-    msg = f"--table {which!r}: expected one of {', '.join(_TABLES)}"
-    raise ConfigError(msg)
+    return [tb.summary_table(df, by)]
+
+
+def tables_json(n_runs: int, tables: list[TableDoc]) -> dict[str, Any]:
+    """``report table --json``: every table's numeric form, one record per row (NaN → null)."""
+    import json
+
+    return {
+        "runs": n_runs,
+        "tables": [
+            {
+                "name": t.name,
+                "title": t.title,
+                "rows": json.loads(t.numeric.to_json(orient="records")),
+            }
+            for t in tables
+        ],
+    }
 
 
 def table_cmd(
     run_dirs: RunDirs,
-    fmt: Annotated[str, typer.Option("--format", "-f", help="md, csv or latex.")] = "md",
+    fmt: Annotated[
+        TableFormat,
+        typer.Option(
+            "--format", "-f", help="Table format: md, csv or latex.", case_sensitive=False
+        ),
+    ] = TableFormat.md,
     output: Annotated[
         Path | None,
         typer.Option(
@@ -86,14 +103,23 @@ def table_cmd(
         ),
     ] = None,
     which: Annotated[
-        str,
+        TableKind,
         typer.Option(
             "--table",
             help="auto (the tables that fit the runs), trials, compute or summary.",
+            case_sensitive=False,
         ),
-    ] = "auto",
+    ] = TableKind.auto,
     by: ByOpt = None,
     force: ForceOpt = False,
+    as_json: Annotated[
+        bool,
+        typer.Option(
+            "--json",
+            help="Print the tables as JSON on stdout (numbers, one record per row); -o still "
+            "writes --format.",
+        ),
+    ] = False,
 ) -> None:
     """Paper-style tables: success rate with Wilson 95 % CI, T, l_Y, N_coll, d_G, speed, ζ̇, ratios.
 
@@ -102,39 +128,33 @@ def table_cmd(
     per swept combination. CSV holds one number per cell with units in the column names.
     An existing -o file is replaced only with --force.
     """
-    from nrtool.cli._paths import Out, check_paths
-    from nrtool.errors import ConfigError
     from nrtool.reporting.collect import collect_runs
-    from nrtool.reporting.tables import FORMATS, render
+    from nrtool.reporting.tables import render
 
-    if fmt not in FORMATS:
-        msg = f"--format {fmt!r}: expected one of {', '.join(FORMATS)}"
-        raise ConfigError(msg)
     check_paths(_inputs(run_dirs), [Out("-o", output)], force=force)
     df = collect_runs(run_dirs)
-    text = render(_tables(df, which, by), fmt)
-    if output is None:
-        typer.echo(text, nl=False)
-        return
-    _atomic_write(output, text)
-    console().print(f"{len(df)} runs → {output}", highlight=False, soft_wrap=True)
+    tables = _tables(df, which, by)
+    if output is not None:
+        _write_text(output, render(tables, fmt.value))
+    if as_json:
+        echo_json(tables_json(len(df), tables))
+    elif output is None:
+        typer.echo(render(tables, fmt.value), nl=False)
+    else:
+        console().print(f"{len(df)} runs → {output}", highlight=False, soft_wrap=True)
 
 
 def _save(fig: Figure, path: Path) -> None:
+    from nrtool.core.atomic import atomic_path  # shutil & co.: not at `nrtool --help`
     from nrtool.reporting.plots import save_figure
 
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.png")
-    try:
+    with atomic_path(path, keep_suffix=True) as tmp:  # matplotlib picks the format by suffix
         save_figure(fig, tmp)
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)
 
 
 def plot_figures(df: pd.DataFrame, out_dir: Path, by: list[str] | None = None) -> list[Path]:
     """Write the figures that fit the runs into ``out_dir``; return their paths."""
-    from nrtool.errors import ConfigError
-    from nrtool.reporting import plots
+    from nrtool.reporting import run_plots as plots
     from nrtool.reporting import tables as tb
     from nrtool.reporting.collect import swept_keys
 
@@ -177,18 +197,21 @@ def plot_cmd(
     ],
     by: ByOpt = None,
     force: ForceOpt = False,
+    as_json: JsonOpt = False,
 ) -> None:
     """Figures: success rate per scenario with CI bars, T and l_Y baseline vs module, compute times.
 
     For snn/emulate runs: each metric against the first swept parameter, and compute times.
     Existing figures in the folder are replaced only with --force.
     """
-    from nrtool.cli._paths import Out, check_paths
     from nrtool.reporting.collect import collect_runs
 
     check_paths(_inputs(run_dirs), [Out("-o", output, folder=True, names=FIGURES)], force=force)
     df = collect_runs(run_dirs)
     paths = plot_figures(df, output, by)
+    if as_json:
+        echo_json({"runs": len(df), "output": str(output), "figures": [str(p) for p in paths]})
+        return
     console().print(
         f"{len(df)} runs → {len(paths)} figures in {output}: " + ", ".join(p.name for p in paths),
         highlight=False,
@@ -201,7 +224,7 @@ def _environment() -> dict[str, object]:
     from datetime import UTC, datetime
 
     from nrtool import __version__
-    from nrtool.experiments.manifest import git_revision, machine_info, now_utc, package_versions
+    from nrtool.core.documents.manifest import git_revision, machine_info, now_utc, package_versions
 
     epoch = os.environ.get("SOURCE_DATE_EPOCH", "").strip()
     created = now_utc()
@@ -246,10 +269,9 @@ def resolve_paper_inputs(
     """
     import warnings
 
-    from nrtool.errors import ReaderError, RecipeError
     from nrtool.experiments.recipe import load_recipe, recipe_hash
     from nrtool.experiments.runner import default_out_dir
-    from nrtool.reporting.paper import PaperReportWarning
+    from nrtool.reporting.paper_model import PaperReportWarning
 
     out: list[Path] = []
     missing: list[str] = []
@@ -311,6 +333,7 @@ def paper_cmd(
         ),
     ] = None,
     force: ForceOpt = False,
+    as_json: JsonOpt = False,
 ) -> None:
     """The paper's tables beside the paper's values: index.html, tables.md/.tex, results.json.
 
@@ -321,14 +344,9 @@ def paper_cmd(
     and every paper cell a verdict. Existing report files in the folder are replaced only with
     --force.
     """
-    from nrtool.cli._paths import Out, check_paths
-    from nrtool.experiments.trial import read_perception_h5, read_trajectory_h5
-    from nrtool.reporting.paper import (
-        OUTPUT_NAMES,
-        TABLE_IDS,
-        build_paper_report,
-        write_paper_report,
-    )
+    from nrtool.io.trajectory_h5 import read_perception_h5, read_trajectory_h5
+    from nrtool.reporting.paper import OUTPUT_NAMES, build_paper_report, write_paper_report
+    from nrtool.reporting.paper_model import TABLE_IDS
 
     outs = [Out("-o", output, folder=True, names=OUTPUT_NAMES)]
     check_paths(_inputs(inputs), outs, force=force)
@@ -341,7 +359,26 @@ def paper_cmd(
         read_perception=read_perception_h5,
     )
     paths = write_paper_report(report, output, force=force)
+    if as_json:
+        echo_json(paper_json(report, TABLE_IDS, paths, output))
+        return
     _print_paper_summary(report, TABLE_IDS, paths, output)
+
+
+def paper_json(
+    report: PaperReport, ids: tuple[str, ...], paths: list[Path], out: Path
+) -> dict[str, Any]:
+    """``report paper --json``: per table its status, runs and rows; the files written."""
+    tables = {}
+    for tid in ids:
+        meta = report.manifest["tables"][tid]
+        tables[tid] = {
+            "status": meta["status"],
+            "runs": meta["runs"] if meta["status"] == "ok" else 0,
+            "rows": len(report.tables[tid]),
+            "recipe_dirs": [d["path"] or d["recipe_name"] for d in meta["recipe_dirs"]],
+        }
+    return {"output": str(out), "files": [str(p) for p in paths], "tables": tables}
 
 
 def _print_paper_summary(

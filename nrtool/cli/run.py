@@ -8,7 +8,10 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from nrtool.cli._options import SetOpt, console, int_range, progress
+from nrtool.cli._choices import Engine
+from nrtool.cli._options import JsonOpt, QuietOpt, console, echo_json, int_range, progress
+from nrtool.cli._paths import Out, check_paths
+from nrtool.errors import NrtoolError
 
 if TYPE_CHECKING:
     from nrtool.experiments.recipe import RunSpec
@@ -27,6 +30,15 @@ RecipeArg = Annotated[
 ]
 
 
+RecipeSetOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--set",
+        help="Override the recipe, dotted KEY=VALUE (repeatable): seed=3, scenario=13, "
+        "decode.t_act=0.4 (a stage parameter), sweep.trial_seed=0..9.",
+        show_default=False,
+    ),
+]
 QuickOpt = Annotated[
     bool,
     typer.Option(
@@ -41,10 +53,22 @@ def _axes_text(spec: RunSpec) -> str:
     return " ".join(f"{k}={v}" for k, v in spec.axes.items()) or "-"
 
 
-def _dry_run(plan: RecipePlan) -> None:
+def _dry_run(plan: RecipePlan, as_json: bool) -> None:
     from rich.table import Table
 
     done = plan.finished()
+    if as_json:
+        echo_json({
+            "recipe": plan.recipe.name,
+            "recipe_hash": plan.recipe_hash,
+            "out_dir": str(plan.out_dir),
+            "runs": [
+                {"index": spec.index, "run": spec.dirname, "axes": spec.axes, "seed": spec.seed,
+                 "finished": fin}
+                for spec, fin in zip(plan.runs, done, strict=True)
+            ],
+        })  # fmt: skip
+        return
     table = Table(title=f"{plan.recipe.name}: {len(plan.runs)} runs → {plan.out_dir}")
     for col in ("#", "run", "swept values", "seed", "status"):
         table.add_column(col)
@@ -65,6 +89,24 @@ def _fmt(v: Any) -> str:
     if isinstance(v, float):
         return f"{v:.3g}"
     return str(v)
+
+
+def result_json(result: RecipeResult) -> dict[str, Any]:
+    """``run --json``: the recipe directory, the counts and every run's outcome."""
+    return {
+        "recipe": result.plan.recipe.name,
+        "recipe_hash": result.plan.recipe_hash,
+        "out_dir": str(result.plan.out_dir),
+        "wall_s": result.wall_s,
+        "counts": result.counts,
+        "runs": [
+            {
+                "run_id": o.run_id, "label": o.label, "index": o.index, "status": o.status,
+                "wall_s": o.wall_s, "summary": o.summary, "error": o.error, "run_dir": o.run_dir,
+            }
+            for o in result.outcomes
+        ],
+    }  # fmt: skip
 
 
 def _summary(result: RecipeResult) -> None:
@@ -95,15 +137,7 @@ def _summary(result: RecipeResult) -> None:
 
 def run_cmd(
     recipe: RecipeArg,
-    set_: Annotated[
-        list[str] | None,
-        typer.Option(
-            "--set",
-            help="Override the recipe, dotted KEY=VALUE (repeatable): seed=3, scenario=13, "
-            "decode.t_act=0.4 (a stage parameter), sweep.trial_seed=0..9.",
-            show_default=False,
-        ),
-    ] = None,
+    set_: RecipeSetOpt = None,
     output: Annotated[
         Path | None,
         typer.Option(
@@ -123,8 +157,13 @@ def run_cmd(
         ),
     ] = 1,
     engine: Annotated[
-        str, typer.Option("--engine", help="local (process pool) or ray (distributed extra).")
-    ] = "local",
+        Engine,
+        typer.Option(
+            "--engine",
+            help="local (process pool) or ray (the distributed extra).",
+            case_sensitive=False,
+        ),
+    ] = Engine.local,
     address: Annotated[
         str | None,
         typer.Option(
@@ -140,8 +179,9 @@ def run_cmd(
     dry_run: Annotated[
         bool, typer.Option("--dry-run", help="List the expanded runs; run nothing.")
     ] = False,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    quiet: QuietOpt = False,
     quick: QuickOpt = False,
+    as_json: JsonOpt = False,
 ) -> None:
     """Run a recipe: every run of its sweep into a resumable, content-addressed directory.
 
@@ -152,17 +192,15 @@ def run_cmd(
     """
     from contextlib import ExitStack
 
-    from nrtool.cli._paths import Out, check_paths
-    from nrtool.errors import NrtoolError
     from nrtool.experiments.parallel import check_engine
     from nrtool.experiments.recipe import load_recipe
     from nrtool.experiments.runner import plan_recipe, run_recipe
 
     check_paths({"RECIPE": recipe}, [Out("-o", output, folder=True)], force=None)
-    check_engine(engine, jobs, address)
+    check_engine(engine.value, jobs, address)
     rec = load_recipe(recipe, set_ or [], quick=quick)
     if dry_run:
-        _dry_run(plan_recipe(rec, output))
+        _dry_run(plan_recipe(rec, output), as_json)
         return
     with ExitStack() as stack:
         state: dict[str, Any] = {}
@@ -183,25 +221,35 @@ def run_cmd(
                     )
 
         result = run_recipe(
-            rec, out_dir=output, jobs=jobs, engine=engine, address=address, force=force,
+            rec, out_dir=output, jobs=jobs, engine=engine.value, address=address, force=force,
             on_plan=on_plan, on_run=on_run,
         )  # fmt: skip
-    _summary(result)
+    if as_json:
+        echo_json(result_json(result))
+    else:
+        _summary(result)
     failed = result.counts["failed"]
     if failed:
         msg = f"{failed} of {len(result.outcomes)} runs failed (see their log.txt)"
         raise NrtoolError(msg)
 
 
-def validate_cmd(recipe: RecipeArg, set_: SetOpt = None, quick: QuickOpt = False) -> None:
+def validate_cmd(
+    recipe: RecipeArg, set_: RecipeSetOpt = None, quick: QuickOpt = False, as_json: JsonOpt = False
+) -> None:
     """Validate a recipe and every stage parameter it names; print the number of runs."""
-    from nrtool.cli._paths import check_paths
     from nrtool.experiments.recipe import expand_recipe, load_recipe, recipe_hash
 
     check_paths({"RECIPE": recipe}, [], force=None)
 
     rec = load_recipe(recipe, set_ or [], quick=quick)
     runs = expand_recipe(rec)
+    if as_json:
+        echo_json({
+            "recipe": str(recipe), "name": rec.name, "kind": rec.kind, "runs": len(runs),
+            "recipe_hash": recipe_hash(rec), "valid": True,
+        })  # fmt: skip
+        return
     console().print(
         f"{recipe}: valid; kind {rec.kind}, {len(runs)} runs, hash {recipe_hash(rec)}",
         highlight=False,
@@ -209,7 +257,11 @@ def validate_cmd(recipe: RecipeArg, set_: SetOpt = None, quick: QuickOpt = False
     )
 
 
-def schema_cmd() -> None:
+def schema_cmd(
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Accepted for symmetry: the schema is JSON anyway.")
+    ] = False,
+) -> None:
     """Print the JSON schema of recipe files."""
     from nrtool.experiments.recipe import recipe_schema
 

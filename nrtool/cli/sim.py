@@ -4,20 +4,45 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
+from nrtool.cli._choices import (
+    EMULATION_METHODS,
+    FEEDBACK_MODES,
+    ReaderFormatOpt,
+    emulator_registry,
+    feedback_registry,
+    registry_choice,
+)
 from nrtool.cli._options import (
+    CliUsageError,
     Compression,
     CompressionOpt,
     JsonOpt,
+    QuietOpt,
     SeedOpt,
-    SetOpt,
     console,
+    progress,
+    set_option,
 )
+from nrtool.cli._paths import Out, check_paths
+from nrtool.errors import ConfigError
+
+if TYPE_CHECKING:
+    from nrtool.core.documents.runs import TrialDocument
 
 __all__ = ["register"]
+
+TrialSetOpt = Annotated[
+    list[str] | None,
+    set_option(
+        "motion.timeout_s=12",
+        "a loop setting (motion.*, camera.*…) or, with perception feedback, a stage "
+        "parameter (emulate.theta=30, snn.*, decode.*)",
+    ),
+]
 
 
 def scenarios(
@@ -30,7 +55,6 @@ def scenarios(
     ] = None,
 ) -> None:
     """List the paper's scenarios 0-31 (with roles), custom ones and the task variables."""
-    from nrtool.cli._paths import check_paths
     from nrtool.experiments.scenarios import (
         grid_scenarios,
         load_scenarios_toml,
@@ -75,13 +99,25 @@ def replay_trial(
     ] = None,
     feedback: Annotated[
         str,
-        typer.Option("--feedback", help="none (baseline), snn, raw-events or random-events."),
+        typer.Option(
+            "--feedback",
+            help=f"Feedback mode: {', '.join(FEEDBACK_MODES)} (none: the baseline) or a "
+            "plugin's name.",
+            callback=registry_choice("--feedback", feedback_registry),
+        ),
     ] = "none",
     method: Annotated[
-        str | None, typer.Option("--method", help="Emulation method M0-M5 or dvs (default M1).")
+        str | None,
+        typer.Option(
+            "--method",
+            help=f"Emulation method ({', '.join(EMULATION_METHODS)} or a plugin's name; "
+            "default: the parameter set's, M1).",
+            show_default=False,
+            callback=registry_choice("--method", emulator_registry),
+        ),
     ] = None,
     seed: SeedOpt = 0,
-    overrides: SetOpt = None,
+    overrides: TrialSetOpt = None,
     params: Annotated[
         str | None,
         typer.Option(
@@ -131,20 +167,27 @@ def replay_trial(
             help="With --from-recording of a bag/MCAP: the obstacle pose topic (same syntax).",
         ),
     ] = None,
+    fmt: ReaderFormatOpt = None,
     force: Annotated[
         bool, typer.Option("--force", help="Overwrite a finished output directory.")
     ] = False,
     no_plot: Annotated[bool, typer.Option("--no-plot", help="Skip the 3D plot.")] = False,
+    quiet: QuietOpt = False,
     as_json: JsonOpt = False,
 ) -> None:
     """Replay one closed-loop trial in pybullet; write metrics, trajectory, recording and a plot.
 
-    The output folder must not be, or hold, an input (--baseline, --from-recording, …); a
-    finished output folder is replaced only with --force.
+    A progress bar runs on stderr while the trial runs (not with --quiet or when stderr is not a
+    terminal); --json prints the trial's metrics. The output folder must not be, or hold, an
+    input (--baseline, --from-recording, …); a finished output folder is replaced only with
+    --force.
     """
-    from nrtool.cli._paths import Out, check_paths
-    from nrtool.errors import ConfigError
-
+    if from_recording is None and (ee_topic or obstacle_topic or fmt):
+        msg = "--ee-topic / --obstacle-topic / --format: need --from-recording"
+        raise CliUsageError(msg)
+    if from_recording is None and scenario is None:
+        msg = "--scenario is required (or give --from-recording)"
+        raise CliUsageError(msg)
     params_file = Path(params) if params is not None and params.endswith(".toml") else None
     check_paths(
         {
@@ -159,38 +202,49 @@ def replay_trial(
     from nrtool.experiments.scenarios import get_scenario, load_scenarios_toml
 
     custom = load_scenarios_toml(scenarios_file) if scenarios_file else ()
-    sc = get_scenario(scenario, custom) if scenario is not None else None
-    if from_recording is None and (ee_topic or obstacle_topic):
-        msg = "--ee-topic / --obstacle-topic need --from-recording"
-        raise ConfigError(msg)
+    sc = None
+    doc: TrialDocument
+    if scenario is not None:
+        try:
+            sc = get_scenario(scenario, custom)
+        except ConfigError as err:  # an unknown id is a bad option value: a usage error
+            raise CliUsageError(str(err)) from None
     if from_recording is not None:
         from nrtool.experiments.replay import replay_recording
 
-        doc = replay_recording(
-            from_recording, output, scenario=sc, plot=not no_plot, force=force,
-            ee_topic=ee_topic, obstacle_topic=obstacle_topic,
-        )  # fmt: skip
+        with progress(transient=True, disable=quiet) as bar:
+            bar.add_task(f"replay {from_recording.name}", total=None)
+            doc = replay_recording(
+                from_recording, output, scenario=sc, plot=not no_plot, force=force,
+                ee_topic=ee_topic, obstacle_topic=obstacle_topic, format=fmt,
+            )  # fmt: skip
         label = f"recording {from_recording}"
     else:
-        if sc is None:
-            msg = "--scenario is required (or give --from-recording)"
-            raise ConfigError(msg)
+        assert sc is not None  # checked above
         from nrtool.experiments.trial import replay_trial as run
 
-        doc = run(
-            sc, output, feedback=feedback, seed=seed, overrides=tuple(overrides or ()),
-            params=params, method=method, plot=not no_plot, record=not no_record, video=video,
-            baseline=baseline, run_baseline=with_baseline, force=force,
-            compression=compression.value,
-        )  # fmt: skip
+        # the bar follows simulated time up to the trial's timeout (it may end early: goal)
+        with progress(transient=True, disable=quiet) as bar:
+            task = bar.add_task(f"trial {sc.id} ({feedback})", total=None)
+
+            def advance(phase: str, t_s: float, timeout_s: float) -> None:
+                what = f"trial {sc.id} ({feedback})" if phase == "trial" else "baseline (none)"
+                bar.update(task, description=what, completed=t_s, total=timeout_s)
+
+            doc = run(
+                sc, output, feedback=feedback, seed=seed, overrides=tuple(overrides or ()),
+                params=params, method=method, plot=not no_plot, record=not no_record,
+                video=video, baseline=baseline, run_baseline=with_baseline, force=force,
+                compression=compression.value, on_progress=advance,
+            )  # fmt: skip
         label = f"scenario {sc.id} ({sc.description}), feedback {feedback}, seed {seed}"
     if as_json:
-        typer.echo(json.dumps(doc["metrics"], indent=2, sort_keys=True))
+        typer.echo(json.dumps(doc.metrics, indent=2, sort_keys=True))
         return
-    m = doc["metrics"]
+    m: dict[str, Any] = doc.metrics
     extra = ""
-    if "vs_baseline" in doc:
-        r = doc["vs_baseline"]
+    if doc.vs_baseline is not None:
+        r = doc.vs_baseline
         extra = f"; vs baseline T x{r.get('T_ratio', 0):.2f}, l_Y x{r.get('l_Y_ratio', 0):.2f}"
     console().print(
         f"{label}: S={m['S']} N_collisions={m['N_collisions']} d_G={m['d_G']:.3f} m "

@@ -12,21 +12,64 @@ from typing import Annotated, Any
 
 import typer
 
+from nrtool.cli._choices import (
+    DECODER_NAMES,
+    SNN_BACKENDS,
+    ReaderFormatOpt,
+    decoder_registry,
+    registry_choice,
+    snn_backend_registry,
+)
 from nrtool.cli._options import (
     SEED_MAX,
+    CliUsageError,
     Compression,
     ForceOpt,
+    JsonOpt,
+    QuietOpt,
     SeedOpt,
-    SetOpt,
     console,
+    echo_json,
     int_range,
+    set_option,
 )
-from nrtool.errors import ReaderError
+from nrtool.cli._options import progress as progress_bar
+from nrtool.cli._paths import Out, check_paths
+from nrtool.errors import ConfigError, ReaderError
 
 __all__ = ["PLOTS", "register", "run_snn"]
 
 #: the figures ``--plot`` writes
 PLOTS = ("raster.png", "potential_field.png", "compute_time.png", "phi.png")
+
+SnnSetOpt = Annotated[
+    list[str] | None,
+    set_option("decode.t_act=0.4", "a parameter of the network (snn.*) or decoder (decode.*)"),
+]
+
+
+def _window_check(value: str | None) -> str | None:
+    """Typer callback: ``--window`` is a positive duration with a unit."""
+    if value is None:
+        return None
+    # offline_snn loads numpy: imported only when --window is given (cold start)
+    from nrtool.experiments.offline_snn import parse_duration_us
+
+    try:
+        parse_duration_us(value, "--window")
+    except ConfigError as err:
+        raise CliUsageError(str(err)) from None
+    return value
+
+
+def _device_check(value: str | None) -> str | None:
+    """Typer callback: ``--device`` is cpu, cuda or cuda:N."""
+    import re
+
+    if value is not None and re.fullmatch(r"cpu|cuda(:\d+)?", value.strip().lower()) is None:
+        msg = f"--device {value}: expected cpu, cuda or cuda:N"
+        raise CliUsageError(msg)
+    return value
 
 
 def run_snn(
@@ -40,6 +83,7 @@ def run_snn(
     plot_dir: Path | None = None,
     progress: bool = True,
     compression: str = "gzip",
+    format: str | None = None,
 ) -> dict[str, Any]:
     """Run the whole ``nrtool snn`` command; return a summary dict.
 
@@ -48,12 +92,11 @@ def run_snn(
     """
     import numpy as np
 
-    from nrtool.cli._options import progress as progress_bar
     from nrtool.experiments.offline_snn import load_snn_input, run_offline_snn, snn_run_config
     from nrtool.snn.output import write_snn_h5
 
     cfg: Any = snn_run_config({}, overrides or [])
-    data = load_snn_input(path, frames=True if frames else None, window=window)
+    data = load_snn_input(path, frames=True if frames else None, window=window, format=format)
     if len(data.images) == 0:
         msg = f"{path}: no events to present"
         raise ReaderError(msg)
@@ -88,13 +131,13 @@ def run_snn(
 
 def _save(fig: Any, path: Path) -> None:
     """Save a figure (``plots.save`` writes a temporary name: a failure keeps the old one)."""
-    from nrtool.decode import plots
+    from nrtool.reporting import snn_plots as plots
 
     plots.save(fig, path)
 
 
 def _plots(out: Path, res: Any, t_act_ms: float) -> None:
-    from nrtool.decode import plots
+    from nrtool.reporting import snn_plots as plots
 
     out.mkdir(parents=True, exist_ok=True)
     steps = res.steps
@@ -135,11 +178,30 @@ def register(app: typer.Typer) -> None:
         ] = False,
         window: Annotated[
             str | None,
-            typer.Option("--window", help="Fixed windows, e.g. 33ms, 0.033s, 33000us."),
+            typer.Option(
+                "--window",
+                help="Fixed windows, e.g. 33ms, 0.033s, 33000us (not with --frames).",
+                callback=_window_check,
+            ),
         ] = None,
         decoder: Annotated[
-            str, typer.Option("--decoder", help="fst, spike-count, raw-events, random-events.")
+            str,
+            typer.Option(
+                "--decoder",
+                help=f"Decoder: {', '.join(DECODER_NAMES)}.",
+                callback=registry_choice("--decoder", decoder_registry),
+            ),
         ] = "fst",
+        backend: Annotated[
+            str | None,
+            typer.Option(
+                "--backend",
+                help=f"SNN backend: auto (numba on the CPU, torch on CUDA), "
+                f"{', '.join(SNN_BACKENDS)}. Default: auto.",
+                show_default=False,
+                callback=registry_choice("--backend", snn_backend_registry, extra=("auto",)),
+            ),
+        ] = None,
         seed: SeedOpt = 0,
         weights_seed: Annotated[
             int | None,
@@ -150,9 +212,12 @@ def register(app: typer.Typer) -> None:
             ),
         ] = None,
         device: Annotated[
-            str | None, typer.Option("--device", help="cpu or cuda (cuda uses torch).")
+            str | None,
+            typer.Option(
+                "--device", help="cpu, cuda or cuda:N (cuda uses torch).", callback=_device_check
+            ),
         ] = None,
-        set_: SetOpt = None,
+        set_: SnnSetOpt = None,
         plot: Annotated[
             Path | None,
             typer.Option("--plot", help=f"Write figures ({', '.join(PLOTS)}) into this folder."),
@@ -166,15 +231,19 @@ def register(app: typer.Typer) -> None:
                 case_sensitive=False,
             ),
         ] = Compression.gzip,
+        fmt: ReaderFormatOpt = None,
         force: ForceOpt = False,
+        quiet: QuietOpt = False,
+        as_json: JsonOpt = False,
     ) -> None:
         """Run the spiking network and the avoidance decoder over an event recording.
 
         The output never replaces the input; an existing output (or figures in the --plot
         folder) is replaced only with --force, once the new one is complete.
         """
-        from nrtool.cli._paths import Out, check_paths
-
+        if frames and window is not None:
+            msg = "--frames and --window exclude each other"
+            raise CliUsageError(msg)
         check_paths(
             {"EVENTS": events},
             [Out("-o", output), Out("--plot", plot, folder=True, names=PLOTS)],
@@ -185,11 +254,16 @@ def register(app: typer.Typer) -> None:
             ov.append(f"snn.weight_seed={weights_seed}")
         if device is not None:
             ov.append(f'snn.device="{device}"')
+        if backend is not None:
+            ov.append(f'snn.backend="{backend.strip().lower()}"')
         ov.extend(set_ or [])
         summary = run_snn(
             events, output, frames=frames, window=window, seed=seed, overrides=ov, plot_dir=plot,
-            compression=compression.value,
+            progress=not quiet, compression=compression.value, format=fmt,
         )  # fmt: skip
+        if as_json:
+            echo_json(summary)
+            return
         console().print(
             f"{summary['presentations']} presentations → {summary['output']} "
             f"(backend {summary['backend']}, median {summary['median_compute_ms']:.3g} ms per "

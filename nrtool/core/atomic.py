@@ -103,7 +103,8 @@ def atomic_path(path: str | Path, *, keep_suffix: bool = False) -> Iterator[Path
         msg = f"{dest}: cannot write: {err.strerror or err}"
         raise WriterError(msg) from err
     finally:
-        tmp.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):  # the folder may not exist (the error above says so)
+            tmp.unlink(missing_ok=True)
 
 
 @contextlib.contextmanager
@@ -242,18 +243,6 @@ def write_atomic(path: str | Path, write: Callable[[IO[bytes]], object]) -> Path
     Raises:
         WriterError: the file cannot be written.
     """
-    dest = Path(path)
-    tmp = partial_name(dest)
-    try:
-        dest.parent.mkdir(parents=True, exist_ok=True)
-        with tmp.open("wb") as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        tmp.replace(dest)
-    except OSError as err:
-        msg = f"{dest}: cannot write: {err.strerror or err}"
-        raise WriterError(msg) from err
-    finally:
-        tmp.unlink(missing_ok=True)
-    return dest
+    with atomic_path(path) as tmp, tmp.open("wb") as fh:
+        write(fh)
+    return Path(path)

@@ -57,11 +57,20 @@ from pydantic import Field
 from nrtool.core.events import EventArray
 from nrtool.core.geometry import SensorGeometry
 from nrtool.core.seeding import make_rng
-from nrtool.emulate import _kernels as kern
-from nrtool.emulate.base import EmulatorConfig, check_frame, polarity_labels
+from nrtool.emulate import _kernels_dvs as kern
+from nrtool.emulate import reference as ref
+from nrtool.emulate.base import (
+    Capabilities,
+    EmulatorConfig,
+    ReferenceStep,
+    ThetaRange,
+    check_frame,
+    polarity_labels,
+)
 from nrtool.errors import EmulationError
+from nrtool.transforms.event_image import events_to_image
 
-__all__ = ["DVS_PRESETS", "DvsConfig", "DvsEmulator", "DvsState", "lin_log_lut"]
+__all__ = ["DVS_PRESETS", "DvsConfig", "DvsEmulator", "DvsState", "clean_reference", "lin_log_lut"]
 
 _log = logging.getLogger(__name__)
 
@@ -144,6 +153,34 @@ class DvsState(NamedTuple):
     shape: tuple[int, ...]
 
 
+def clean_reference(
+    config: DvsConfig, first: NDArray[np.uint8], t0_us: int, state0: DvsState
+) -> ReferenceStep:
+    """The plain-numpy DVS model (:func:`~nrtool.emulate.reference.dvs_clean_interval`).
+
+    Exact for the noise-free, refractory-free configuration with linear timestamps (the
+    benchmark's ``bench_defaults``); it shares the emulator's drawn thresholds (``state0``).
+    """
+    lut = lin_log_lut(config.lin_log_dn)
+    h, w = first.shape[:2]
+    lp, base, t_prev = state0.lp.reshape(-1), state0.base.reshape(-1), int(t0_us)
+    th_on, th_off = state0.th_on.reshape(-1), state0.th_off.reshape(-1)
+    geo = SensorGeometry(w, h)
+
+    def step(frame: NDArray[np.uint8], t_us: int) -> NDArray[np.int8]:
+        nonlocal lp, base, t_prev
+        gray = np.asarray(cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY), dtype=np.uint8)
+        lum = lut[gray].reshape(-1)
+        tt, idx, pol, shift = ref.dvs_clean_interval(
+            lp - base, lum - base, th_on, th_off, t_prev, int(t_us)
+        )
+        lp, base, t_prev = lum, base + shift, int(t_us)
+        ev = EventArray.from_arrays(idx % w, idx // w, tt, pol > 0, geo)
+        return events_to_image(ev)
+
+    return step
+
+
 class DvsEmulator:
     """DVS pixel model: log reference, several events per crossing, interpolated timestamps.
 
@@ -157,6 +194,20 @@ class DvsEmulator:
     name: ClassVar[str] = "dvs"
     emits_first: ClassVar[bool] = False
     Config: ClassVar[type[DvsConfig]] = DvsConfig
+    capabilities: ClassVar[Capabilities] = Capabilities(
+        description="DVS pixel model: log reference, interpolated timestamps, noise (v2e-like)",
+        theta=ThetaRange(0.01, 2.0, integer=False, unit="ln units"),
+        frame_policy="stateful",
+        pooled=False,
+        # The configuration clean_reference reproduces exactly (no noise, no refractoriness).
+        bench_defaults={
+            "cutoff_hz": 0.0,
+            "leak_rate_hz": 0.0,
+            "shot_noise_rate_hz": 0.0,
+            "refractory_s": 0.0,
+        },
+        reference=clean_reference,
+    )
 
     def __init__(self, config: DvsConfig | None = None, rng: np.random.Generator | None = None):
         self.config = DvsConfig() if config is None else config

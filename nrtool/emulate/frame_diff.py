@@ -34,7 +34,17 @@ from numpy.typing import NDArray
 from pydantic import Field
 
 from nrtool.emulate import _kernels as kern
-from nrtool.emulate.base import EmulatorConfig, check_factors, check_frame, polarity_labels
+from nrtool.emulate import reference as ref
+from nrtool.emulate.base import (
+    Capabilities,
+    EmulatorConfig,
+    ThetaRange,
+    ThetaVariant,
+    check_factors,
+    check_frame,
+    effective_theta,
+    polarity_labels,
+)
 
 __all__ = [
     "BoxBlur",
@@ -49,15 +59,26 @@ __all__ = [
     "M2Config",
     "M3Config",
     "M3LogDiff",
-    "effective_theta",
 ]
 
+#: θ of the integer-difference rules (0 … 255 grey levels) and of the log rules (ln units).
+_GREY = ThetaRange(0.0, 255.0, integer=True, unit="grey levels")
+_LN = ThetaRange(1e-3, 5.0, integer=False, unit="ln units")
 
-def effective_theta(theta: float, theta_uint8: bool) -> float:
-    """Return θ as the method compares it: unchanged, or ``uint8(trunc(θ))`` with wrap-around."""
-    if not theta_uint8:
-        return float(theta)
-    return float(int(np.trunc(theta)) % 256)
+
+def _declare(
+    description: str, theta: ThetaRange, pair: ref.PairFn, *variants: ThetaVariant
+) -> Capabilities:
+    """M0–M3 alike: pairwise, fused step, 0.5 ms goal, ``pair`` as the reference."""
+    return Capabilities(
+        description=description,
+        theta=theta,
+        frame_policy="pairwise",
+        pooled=True,
+        bench_goal_ms=0.5,
+        reference=ref.pair_reference(pair),
+        theta_variants=variants,
+    )
 
 
 class LinearRule:
@@ -326,6 +347,7 @@ class _DiffEmulator:
     name: ClassVar[str] = ""
     emits_first: ClassVar[bool] = False
     Config: ClassVar[type[EmulatorConfig]] = EmulatorConfig
+    capabilities: ClassVar[Capabilities]
     nch: ClassVar[int] = 3
 
     def __init__(self, config: EmulatorConfig | None = None, rng: Any = None) -> None:
@@ -391,6 +413,11 @@ class M1RgbDiff(_DiffEmulator):
 
     name = "m1"
     Config = M1Config
+    capabilities = _declare(
+        "multi-channel RGB difference, all three channels beyond ±θ (the paper's)",
+        _GREY,
+        ref.m1_pair,
+    )
 
     def _make_rule(self) -> LinearRule:
         c = cast(M1Config, self.config)
@@ -402,6 +429,11 @@ class M2BlurDiff(M1RgbDiff):
 
     name = "m2"
     Config = M2Config
+    capabilities = _declare(
+        "M1 after a normalised 5×5 box blur of both frames",
+        _GREY,
+        ref.m2_pair,
+    )
 
     def __init__(self, config: EmulatorConfig | None = None, rng: Any = None) -> None:
         super().__init__(config, rng)
@@ -435,6 +467,11 @@ class M3LogDiff(_DiffEmulator):
 
     name = "m3"
     Config = M3Config
+    capabilities = _declare(
+        "multi-channel ln(I + 10) difference, all three channels beyond ±θ",
+        _LN,
+        ref.m3_pair,
+    )
 
     def _make_rule(self) -> LogRule:
         c = cast(M3Config, self.config)
@@ -446,6 +483,12 @@ class M0Grayscale(_DiffEmulator):
 
     name = "m0"
     Config = M0Config
+    capabilities = _declare(
+        "grayscale difference (linear, or ln(I + 10) with log=true)",
+        _GREY,
+        ref.m0_pair,
+        ThetaVariant("log", True, _LN),
+    )
     nch = 1
 
     def _make_rule(self) -> LinearRule | LogRule:

@@ -6,8 +6,8 @@ format attributes of :mod:`nrtool.io.hdf5`: ``source`` (input path), ``source_sh
 file; for a folder, of every file's relative name and content, sorted), ``source_format``,
 ``method``, ``params_json`` (every parameter of the method's config, JSON), ``erosion``,
 ``size`` (output ``WxH``), ``input_size``, ``resize_mode``, ``seed``, ``start_s``/``stop_s``
-(seconds from the first frame, or -1), ``fps_override`` (-1 if none), ``n_frames`` and
-``n_images``.
+(seconds from the recording's first timestamp, or -1), ``fps_override`` (-1 if none),
+``n_frames`` and ``n_images``.
 
 Optional side outputs: a preview video (events over the dimmed input frames, ON red, OFF blue,
 at the input resolution) and PNG event images (gray coded: 255 ON, 0 OFF, 128 none; named
@@ -19,26 +19,32 @@ refused before any work.
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
-import os
 import time
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
-from numpy.typing import NDArray
 
-from nrtool.core.frames import EventImageStack, FrameStream
+from nrtool.core.config import build_config, load_toml
+from nrtool.core.documents import StageTime
+from nrtool.core.frames import FrameStream
 from nrtool.core.geometry import SensorGeometry
+from nrtool.core.hashing import sha256_file
 from nrtool.core.seeding import stage_rng
+from nrtool.emulate import EMULATORS
+from nrtool.emulate.base import Emulator
 from nrtool.emulate.pipeline import check_options, emulate_chunks, make_emulator
+from nrtool.emulate.side_outputs import EventImagePngs, PreviewVideo, write_side_outputs
 from nrtool.errors import ConfigError, ReaderError, WriterError
-from nrtool.io.base import Recording
+from nrtool.io import open_recording
+from nrtool.io.base import Recording, recording_start_us
+from nrtool.io.detect import detect_format
+from nrtool.io.hdf5 import Hdf5EventWriter
+from nrtool.io.video import ImageFolderRecording, VideoRecording
 from nrtool.transforms.event_image import ResizeMode
 
 __all__ = [
@@ -50,10 +56,6 @@ __all__ = [
     "resolve_recipe",
     "source_digest",
 ]
-
-#: BGR colours of the preview (ON red, OFF blue, as v2e and AirSim draw them).
-ON_BGR = (0, 0, 255)
-OFF_BGR = (255, 0, 0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -95,6 +97,35 @@ class EmulationSummary:
         """Event rate over the recording time (0 when it spans no time)."""
         return self.n_events / self.duration_s if self.duration_s > 0 else 0.0
 
+    def metrics(self) -> dict[str, float | int]:
+        """The ``metrics`` of an emulation run's ``metrics.json``.
+
+        Counts (``n_frames``, ``n_images``, ``n_events``, ``n_on``, ``n_off``), ``on_fraction``
+        (NaN without events), ``events_per_s`` [1/s], ``events_per_image``,
+        ``active_fraction_mean`` (events per output pixel and image) and ``duration_s`` [s].
+        """
+        px = self.output_size.width * self.output_size.height
+        n, k = self.n_events, self.n_images
+        return {
+            "n_frames": self.n_frames,
+            "n_images": k,
+            "n_events": n,
+            "n_on": self.n_on,
+            "n_off": self.n_off,
+            "on_fraction": self.n_on / n if n else float("nan"),
+            "events_per_s": self.events_per_s,
+            "events_per_image": n / k if k else 0.0,
+            "active_fraction_mean": n / (k * px) if k and px else 0.0,
+            "duration_s": self.duration_s,
+        }
+
+    def compute_times(self) -> dict[str, StageTime]:
+        """``{"emulate": StageTime}``: the run's wall time over its frames [s]."""
+        n = self.n_frames
+        return {
+            "emulate": StageTime(total_s=self.wall_s, calls=n, mean_s=self.wall_s / n if n else 0.0)
+        }
+
 
 @dataclass(frozen=True, slots=True)
 class EmulateRecipe:
@@ -122,8 +153,6 @@ def load_emulate_recipe(path: str | Path) -> EmulateRecipe:
         ConfigError: missing file, invalid TOML, an unknown top-level key, or a value of the
             wrong type (one line naming the file and the key).
     """
-    from nrtool.core.config import load_toml
-
     p = Path(path)
     data = load_toml(p)
     for key in data:
@@ -154,9 +183,6 @@ def resolve_recipe(
         ConfigError: a recipe parameter the method does not have, or a bad value.
         UnknownPluginError: an unknown method name.
     """
-    from nrtool.core.config import build_config
-    from nrtool.emulate import EMULATORS
-
     if recipe is None:
         return (method or default).strip().lower(), {}
     key = (method or recipe.method or default).strip().lower()
@@ -171,37 +197,30 @@ def resolve_recipe(
 
 def source_digest(path: Path) -> str:
     """sha256 of a file, or of a folder's files (relative name and content, sorted)."""
-
-    def file_hash(p: Path) -> bytes:
-        h = hashlib.sha256()
-        with p.open("rb") as fh:
-            for block in iter(lambda: fh.read(1 << 20), b""):
-                h.update(block)
-        return h.digest()
-
     if path.is_file():
-        return file_hash(path).hex()
+        return sha256_file(path)
     h = hashlib.sha256()
     for p in sorted(q for q in path.rglob("*") if q.is_file()):
         h.update(p.relative_to(path).as_posix().encode() + b"\0")
-        h.update(file_hash(p))
+        h.update(bytes.fromhex(sha256_file(p)))
     return h.hexdigest()
 
 
-def open_frames(path: Path, fps: float | None = None) -> Recording:
+def open_frames(path: Path, fps: float | None = None, format: str | None = None) -> Recording:
     """Open any recording that has a frame stream (``fps`` applies to videos and image folders).
+
+    Args:
+        path: the recording.
+        fps: frame rate for index-based timestamps (videos, image folders only).
+        format: a reader name of :data:`nrtool.io.READERS`; None detects it.
 
     Raises:
         ReaderError: missing, unreadable, or no frame stream.
         ConfigError: ``fps`` given for a format with its own timestamps.
+        UnknownPluginError: ``format`` is not a reader name.
     """
-    from nrtool.io import open_recording
-    from nrtool.io.detect import detect_format
-
-    fmt = detect_format(path)
+    fmt = format or detect_format(path)
     if fmt in ("video", "image-folder"):
-        from nrtool.io.video import ImageFolderRecording, VideoRecording
-
         rec: Recording = (
             VideoRecording(path, fps) if fmt == "video" else ImageFolderRecording(path, fps)
         )
@@ -215,48 +234,6 @@ def open_frames(path: Path, fps: float | None = None) -> Recording:
         msg = f"{path}: the recording has no frame stream to emulate from"
         raise ReaderError(msg)
     return rec
-
-
-class _Preview:
-    """Preview video writer (temp name, renamed on close)."""
-
-    def __init__(self, path: Path, fps: float, size: tuple[int, int]) -> None:
-        self.path = path
-        path.parent.mkdir(parents=True, exist_ok=True)
-        self.tmp = path.with_name(f".{path.stem}.{os.getpid()}.partial{path.suffix or '.mp4'}")
-        w, h = size
-        self.writer = cv2.VideoWriter(str(self.tmp), cv2.VideoWriter.fourcc(*"mp4v"), fps, (w, h))
-        if not self.writer.isOpened():
-            msg = f"{path}: OpenCV cannot write a preview video here (mp4v)"
-            raise WriterError(msg)
-        self.size = size
-        self.n_frames = 0
-
-    def write(self, frame: NDArray[np.uint8], image: NDArray[np.int8]) -> None:
-        w, h = self.size
-        if image.shape != (h, w):
-            image = np.asarray(cv2.resize(image, (w, h), interpolation=cv2.INTER_NEAREST), np.int8)
-        out = (frame // 2).astype(np.uint8)
-        out[image > 0] = ON_BGR
-        out[image < 0] = OFF_BGR
-        self.writer.write(out)
-        self.n_frames += 1
-
-    def close(self) -> None:
-        from nrtool.io.video import check_written_video
-
-        self.writer.release()
-        check_written_video(self.tmp, self.path, self.n_frames)
-        try:
-            self.tmp.replace(self.path)
-        except OSError as err:
-            self.tmp.unlink(missing_ok=True)
-            msg = f"{self.path}: cannot write the preview video: {err.strerror or err}"
-            raise WriterError(msg) from err
-
-    def abort(self) -> None:
-        self.writer.release()
-        self.tmp.unlink(missing_ok=True)
 
 
 def _same_file(a: Path, b: Path) -> bool:
@@ -292,58 +269,6 @@ def _check_outputs(src: Path, out: Path, preview: Path | None, png_dir: Path | N
             raise WriterError(msg)
 
 
-class _Pngs:
-    """PNG event images: written into a hidden folder, moved into ``folder`` on success."""
-
-    def __init__(self, folder: Path) -> None:
-        self.folder = folder
-        # a folder this run creates is removed again if the run fails (it held nothing before)
-        self._created = not folder.exists()
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-            self.tmp = folder / f".nrtool-images.{os.getpid()}.partial"
-            self.tmp.mkdir(exist_ok=True)
-        except OSError as err:
-            msg = f"{folder}: cannot create the images folder: {err.strerror or err}"
-            raise WriterError(msg) from err
-        self.index: list[str] = []
-
-    def write(self, name: str, t_us: int, image: NDArray[np.int8]) -> None:
-        # cv2.imwrite reports a full disk only as False, so the message names the usual cause
-        if not cv2.imwrite(str(self.tmp / name), _png(image)):
-            msg = f"{self.folder / name}: cannot write PNG (disk full or not writable?)"
-            raise WriterError(msg)
-        self.index.append(f"{t_us / 1e6:.6f} {name}\n")
-
-    def close(self) -> None:
-        try:
-            (self.tmp / "timestamps.txt").write_text("".join(self.index))
-            # Renames within one folder: the images and their index replace the old ones at once.
-            names = [line.split(" ", 1)[1].strip() for line in self.index]
-            for name in [*names, "timestamps.txt"]:
-                (self.tmp / name).replace(self.folder / name)
-            self.tmp.rmdir()
-        except OSError as err:
-            self.abort()
-            msg = f"{self.folder}: cannot write the event images: {err.strerror or err}"
-            raise WriterError(msg) from err
-
-    def abort(self) -> None:
-        import shutil
-
-        shutil.rmtree(self.tmp, ignore_errors=True)
-        if self._created:
-            with contextlib.suppress(OSError):  # only if still empty: never delete user files
-                self.folder.rmdir()
-
-
-def _png(image: NDArray[np.int8]) -> NDArray[np.uint8]:
-    out = np.full(image.shape, 128, np.uint8)
-    out[image > 0] = 255
-    out[image < 0] = 0
-    return out
-
-
 def emulate_file(
     input_path: str | Path,
     output: str | Path,
@@ -357,6 +282,7 @@ def emulate_file(
     start_s: float | None = None,
     stop_s: float | None = None,
     fps: float | None = None,
+    format: str | None = None,
     seed: int = 0,
     preview: str | Path | None = None,
     images_dir: str | Path | None = None,
@@ -376,9 +302,11 @@ def emulate_file(
         erosion: ``s_BE`` at input resolution (0 or 1: off).
         size: output sensor size (OR-pooling); None keeps the input size.
         resize_mode: resize rule.
-        start_s: first time to emulate, seconds from the first frame.
-        stop_s: end time (exclusive), seconds from the first frame.
+        start_s: first time to emulate, seconds from the recording's first timestamp (its
+            earliest event or frame, :func:`nrtool.io.base.recording_start_us`).
+        stop_s: end time (exclusive), seconds from the same origin.
         fps: frame rate for index-based timestamps (videos, image folders).
+        format: reader name (:data:`nrtool.io.READERS`); None detects the format.
         seed: root seed; the emulator's generator is ``stage_rng(seed, "emulate", method)``.
         preview: optional preview video path.
         images_dir: optional folder for PNG event images.
@@ -391,8 +319,6 @@ def emulate_file(
     Raises:
         NrtoolError: bad input, option or output (one-line messages).
     """
-    from nrtool.io.hdf5 import Hdf5EventWriter
-
     t_wall = time.perf_counter()
     src = Path(input_path)
     out_path = Path(output)
@@ -408,10 +334,12 @@ def emulate_file(
     )
     key = method.strip().lower()
     emu = make_emulator(key, params, stage_rng(seed, "emulate", key), overrides)
-    rec = open_frames(src, fps)
+    rec = open_frames(src, fps, format)
     try:
         info = rec.streams_of("frames")[0]
-        t0 = info.t_start_us or 0
+        # one origin for every command's window: the recording's first timestamp (a DAVIS
+        # file's events may start before its first frame)
+        t0 = (recording_start_us(rec) if start_s is not None or stop_s is not None else None) or 0
         start_us = None if start_s is None else t0 + round(start_s * 1e6)
         stop_us = None if stop_s is None else t0 + round(stop_s * 1e6)
         if on_start is not None:
@@ -425,9 +353,9 @@ def emulate_file(
                 yield current["chunk"]
 
         writer: Hdf5EventWriter | None = None
-        pv: _Preview | None = None
+        pv: PreviewVideo | None = None
         png_dir = Path(images_dir) if images_dir is not None else None
-        pngs: _Pngs | None = None
+        pngs: EventImagePngs | None = None
         n_frames = n_images = n_on = n_off = 0
         t_first: int | None = None
         t_last: int | None = None
@@ -463,16 +391,16 @@ def emulate_file(
                     if preview is not None:
                         step = np.diff(chunk.t)
                         rate = 1e6 / float(np.median(step)) if len(step) and step.max() > 0 else 30
-                        pv = _Preview(Path(preview), rate, (in_size.width, in_size.height))
+                        pv = PreviewVideo(Path(preview), rate, (in_size.width, in_size.height))
                     if png_dir is not None:
-                        pngs = _Pngs(png_dir)
+                        pngs = EventImagePngs(png_dir)
                 if len(chunk):
                     t_last = int(chunk.t[-1])
                 if writer is not None:
                     writer.write_events(res.events)
                 n_on += res.events.n_on
                 n_off += res.events.n_off
-                _side_outputs(res.images, chunk, n_frames, pv, pngs)
+                write_side_outputs(res.images, chunk, n_frames, pv, pngs)
                 n_frames += res.n_frames
                 n_images += len(res.images)
                 if on_progress is not None:
@@ -520,7 +448,7 @@ def _attrs(
     src: Path,
     rec: Recording,
     digest: str,
-    emu: Any,
+    emu: Emulator,
     erosion: int,
     out_size: SensorGeometry,
     in_size: SensorGeometry,
@@ -545,22 +473,3 @@ def _attrs(
         "stop_s": -1.0 if stop_s is None else float(stop_s),
         "fps_override": -1.0 if fps is None else float(fps),
     }
-
-
-def _side_outputs(
-    images: EventImageStack,
-    chunk: FrameStream,
-    frames_before: int,
-    pv: _Preview | None,
-    pngs: _Pngs | None,
-) -> None:
-    if pv is None and pngs is None:
-        return
-    # Each image carries its current frame's time; find that frame in this chunk.
-    pos = np.searchsorted(chunk.t, images.t, side="left")
-    for k in range(len(images)):
-        i = int(min(pos[k], len(chunk) - 1))
-        if pv is not None:
-            pv.write(np.asarray(chunk.frames[i]), images.images[k])
-        if pngs is not None:
-            pngs.write(f"event_{frames_before + i:06d}.png", int(images.t[k]), images.images[k])

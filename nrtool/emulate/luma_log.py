@@ -20,7 +20,16 @@ from numpy.typing import NDArray
 from pydantic import Field
 
 from nrtool.emulate import _kernels as kern
-from nrtool.emulate.base import EmulatorConfig, check_factors, check_frame, polarity_labels
+from nrtool.emulate import _kernels_luma as kmeth
+from nrtool.emulate import reference as ref
+from nrtool.emulate.base import (
+    Capabilities,
+    EmulatorConfig,
+    ThetaRange,
+    check_factors,
+    check_frame,
+    polarity_labels,
+)
 
 __all__ = ["LumaState", "M4Config", "M4LumaLog"]
 
@@ -52,6 +61,14 @@ class M4LumaLog:
     name: ClassVar[str] = "m4"
     emits_first: ClassVar[bool] = False
     Config: ClassVar[type[M4Config]] = M4Config
+    capabilities: ClassVar[Capabilities] = Capabilities(
+        description='luma log difference, ε-guarded ("Salvatore")',
+        theta=ThetaRange(1e-3, 5.0, integer=False, unit="ln units"),
+        frame_policy="pairwise",
+        pooled=True,
+        bench_goal_ms=0.5,
+        reference=ref.pair_reference(ref.m4_pair),
+    )
 
     def __init__(self, config: M4Config | None = None, rng: Any = None) -> None:
         self.config = M4Config() if config is None else config
@@ -62,7 +79,7 @@ class M4LumaLog:
         """Return the state holding the first frame and its luma."""
         f = check_frame(first_frame)
         luma = np.empty(f.shape[0] * f.shape[1], np.float32)
-        kern.luma1000(f.reshape(-1), luma)
+        kmeth.luma1000(f.reshape(-1), luma)
         return LumaState(f, luma, f.shape)
 
     def step(
@@ -80,7 +97,7 @@ class M4LumaLog:
         fy, fx = check_factors(factors, h, w)
         out = np.empty((h // fy, w // fx), np.int8)
         luma = np.empty(h * w, np.float32)
-        kern.luma_log_pooled(
+        kmeth.luma_log_pooled(
             f.reshape(-1),
             state.prev.reshape(-1),
             state.luma,

@@ -27,8 +27,14 @@ from nrtool.core.events import EventArray
 from nrtool.core.frames import EventImageStack, FrameStream
 from nrtool.core.geometry import SensorGeometry
 from nrtool.emulate.base import Emulator, EmulatorConfig, EventEmulator, PooledEmulator
+from nrtool.emulate.registry import emulator_class
 from nrtool.errors import ConfigError, EmulationError
-from nrtool.transforms.event_image import RESIZE_MODES, ResizeMode
+from nrtool.transforms.event_image import (
+    RESIZE_MODES,
+    ResizeMode,
+    binary_erosion,
+    resize_event_image,
+)
 
 __all__ = [
     "EmulatedChunk",
@@ -81,9 +87,7 @@ def make_emulator(
     """
     if not isinstance(method, str):
         return method
-    from nrtool.emulate import EMULATORS
-
-    cls = EMULATORS.get(method.strip().lower())
+    cls = emulator_class(method)
     model: type[EmulatorConfig] = cls.Config
     overrides = list(overrides)
     if isinstance(config, EmulatorConfig):
@@ -94,8 +98,7 @@ def make_emulator(
             raise ConfigError(msg)
     if not isinstance(config, EmulatorConfig):
         config = build_config(model, config or {}, overrides, where=cls.name)
-    emulator: Emulator = cls(config, rng)
-    return emulator
+    return cls(config, rng)
 
 
 def resize_image(
@@ -119,13 +122,12 @@ def resize_image(
     if (h, w) == (oh, ow):
         return image
     if mode == "max" and h % oh == 0 and w % ow == 0:
+        # Deferred: importing nrtool.emulate must not import numba (~0.2 s) by itself.
         from nrtool.emulate import _kernels as kern
 
         out = np.empty((oh, ow), np.int8)
         kern.or_pool(np.ascontiguousarray(image), h // oh, w // ow, out)
         return out
-    from nrtool.transforms.event_image import resize_event_image
-
     return resize_event_image(image, (oh, ow), mode)
 
 
@@ -179,8 +181,6 @@ def _post(
     image: NDArray[np.int8], erosion: int, out_hw: tuple[int, int], mode: ResizeMode
 ) -> NDArray[np.int8]:
     if erosion > 1:
-        from nrtool.transforms.event_image import binary_erosion
-
         image = binary_erosion(image, erosion)
     return resize_image(image, out_hw, mode)
 
@@ -190,8 +190,6 @@ def _map_events(
 ) -> EventArray:
     """Erosion mask and coordinate mapping for directly emitted (DVS) events."""
     if erosion > 1 and len(ev):
-        from nrtool.transforms.event_image import binary_erosion
-
         keep = binary_erosion(image, erosion)[ev.y, ev.x] != 0
         ev = ev.select(keep)
     if out == ev.sensor:
@@ -235,6 +233,7 @@ def emulate_chunks(
     emu = make_emulator(method, config, rng, overrides)
     chunks: Iterable[FrameStream] = [frames] if isinstance(frames, FrameStream) else frames
     direct = emu if isinstance(emu, EventEmulator) else None
+    pooled = emu if isinstance(emu, PooledEmulator) else None
     state: Any = None
     out: SensorGeometry | None = size
     fused: tuple[int, int] | None = None
@@ -263,8 +262,8 @@ def emulate_chunks(
                 image, ev, state = direct.step_events(frame, state, t)
                 evs.append(_map_events(ev, image, erosion, target))
                 image = _post(image, erosion, target.shape, resize_mode)
-            elif fused is not None:
-                image, state = emu.step_pooled(frame, state, fused, t)  # type: ignore[attr-defined]
+            elif fused is not None and pooled is not None:
+                image, state = pooled.step_pooled(frame, state, fused, t)
             else:
                 image, state = emu.step(frame, state, t)
                 image = _post(image, erosion, target.shape, resize_mode)

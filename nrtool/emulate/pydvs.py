@@ -31,7 +31,16 @@ from numpy.typing import NDArray
 from pydantic import Field
 
 from nrtool.emulate import _kernels as kern
-from nrtool.emulate.base import EmulatorConfig, check_factors, check_frame, polarity_labels
+from nrtool.emulate import _kernels_pydvs as kmeth
+from nrtool.emulate import reference as ref
+from nrtool.emulate.base import (
+    Capabilities,
+    EmulatorConfig,
+    ThetaRange,
+    check_factors,
+    check_frame,
+    polarity_labels,
+)
 from nrtool.errors import EmulationError
 
 __all__ = ["M5Config", "M5PyDvs", "PyDvsState"]
@@ -77,6 +86,16 @@ class M5PyDvs:
     name: ClassVar[str] = "m5"
     emits_first: ClassVar[bool] = True
     Config: ClassVar[type[M5Config]] = M5Config
+    capabilities: ClassVar[Capabilities] = Capabilities(
+        description="pyDVS reference frame (R₀ = 128, power-of-two update, θ ≥ 4)",
+        theta=ThetaRange(4.0, 255.0, integer=True, unit="grey levels"),
+        frame_policy="stateful",
+        pooled=True,
+        # The parity start at R₀ = 128 makes a burst of start-up events no camera produces.
+        compare_defaults={"m5_ref_init": "first_frame"},
+        bench_goal_ms=1.0,
+        reference=ref.m5_reference,
+    )
 
     def __init__(self, config: M5Config | None = None, rng: Any = None) -> None:
         self.config = M5Config() if config is None else config
@@ -123,7 +142,7 @@ class M5PyDvs:
         out = np.empty((h // fy, w // fx), np.int8)
         ref = np.empty((h, w), np.int16)
         if fy == fx == 1:
-            kern.pydvs_step(
+            kmeth.pydvs_step(
                 g.reshape(-1),
                 state.ref.reshape(-1),
                 self.theta,
@@ -141,7 +160,7 @@ class M5PyDvs:
             masks = (np.uint8(0), np.uint8(0))
         else:
             masks = self.masks
-        kern.pydvs_pooled(
+        kmeth.pydvs_pooled(
             g.reshape(-1),
             state.ref.reshape(-1),
             w,

@@ -3,22 +3,34 @@
 They are the baselines of ``nrtool bench emulate`` and the oracles of the parity tests: every
 fast path in :mod:`nrtool.emulate` must give identical event images. Nothing here is optimised
 (int16 differences, ``np.log`` on whole frames, boolean masks), on purpose.
+
+A method names its counterpart in its declaration (``Capabilities.reference``, a
+:data:`~nrtool.emulate.base.ReferenceFactory`): :func:`pair_reference` of a pair function for
+the frame-pair methods, :func:`m5_reference` for M5; the DVS model builds its own from
+:func:`dvs_clean_interval`. :func:`run` runs any registered method's counterpart over a frame
+sequence. This module imports no method module (their configs only for type checking), so the
+method modules can import it.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from nrtool.emulate.base import EmulatorConfig
-from nrtool.emulate.frame_diff import M0Config, M1Config, M2Config, M3Config, effective_theta
-from nrtool.emulate.luma_log import M4Config
-from nrtool.emulate.pydvs import M5Config
+from nrtool.emulate.base import EmulatorConfig, ReferenceFactory, ReferenceStep, effective_theta
+from nrtool.emulate.registry import emulator_class
+
+if TYPE_CHECKING:
+    from nrtool.emulate.frame_diff import M0Config, M1Config, M2Config, M3Config
+    from nrtool.emulate.luma_log import M4Config
+    from nrtool.emulate.pydvs import M5Config
 
 __all__ = [
+    "PairFn",
     "dvs_clean_interval",
     "labels",
     "m0_pair",
@@ -26,10 +38,14 @@ __all__ = [
     "m2_pair",
     "m3_pair",
     "m4_pair",
-    "m5_run",
+    "m5_reference",
     "m5_step",
+    "pair_reference",
     "run",
 ]
+
+#: A plain pair rule: ``(current BGR frame, previous BGR frame, config) → int8 (H, W) image``.
+PairFn = Callable[[NDArray[np.uint8], NDArray[np.uint8], Any], NDArray[np.int8]]
 
 
 def labels(on: NDArray[np.bool_], off: NDArray[np.bool_], cfg: EmulatorConfig) -> NDArray[np.int8]:
@@ -96,57 +112,24 @@ def m4_pair(cur: NDArray[np.uint8], prev: NDArray[np.uint8], cfg: M4Config) -> N
     return labels(d > cfg.theta, d < -cfg.theta, cfg)
 
 
-def m5_run(frames: Sequence[NDArray[np.uint8]], cfg: M5Config) -> NDArray[np.int8]:
-    """M5 over a frame sequence: one image per frame (the first included), (n, H, W)."""
-    theta = int(np.trunc(cfg.theta))
-    table = np.zeros(2**cfg.num_bits, np.int16)
-    for n in range(1, len(table)):
-        table[n] = 2 ** int(np.floor(np.log2(n)))
-    shape = frames[0].shape[:2]
-    if cfg.m5_ref_init == "first_frame":
-        ref = cv2.cvtColor(frames[0], cv2.COLOR_BGR2GRAY).astype(np.int16)
-    else:
-        ref = np.full(shape, cfg.m5_ref0, np.int16)
-    out = []
-    for k, f in enumerate(frames):
-        g = cv2.cvtColor(f, cv2.COLOR_BGR2GRAY).astype(np.int16)
-        delta = g - ref
-        active = np.abs(delta) > theta
-        spk = np.where(active, 1, 0).astype(np.int16)
-        spk[delta < -theta] = -1
-        a = np.abs(delta) * active
-        m = table[a // theta]
-        ref = np.clip((cfg.history_weight * ref).astype(np.int16) + spk * m * theta, 0, 255)
-        ref = ref.astype(np.int16)
-        img = labels(spk > 0, spk < 0, cfg)
-        if k < cfg.m5_warmup_frames:
-            img[:] = 0
-        out.append(img)
-    return np.stack(out)
+def pair_reference(pair: PairFn) -> ReferenceFactory:
+    """The :data:`~nrtool.emulate.base.ReferenceFactory` of a frame-pair rule.
 
-
-def run(method: str, frames: Sequence[NDArray[np.uint8]], cfg: EmulatorConfig) -> NDArray[np.int8]:
-    """Event images of ``method`` ("m0" … "m5") over ``frames`` with the plain formulas.
-
-    Returns:
-        int8, shape (n − 1, H, W) for M0–M4 and (n, H, W) for M5.
+    The stepper keeps the previous frame (the first one to begin with) and returns
+    ``pair(frame, previous, config)``.
     """
-    key = method.lower()
-    if key == "m5":
-        if not isinstance(cfg, M5Config):
-            raise TypeError(type(cfg).__name__)
-        return m5_run(frames, cfg)
-    pairs: dict[str, Callable[..., NDArray[np.int8]]] = {
-        "m0": m0_pair,
-        "m1": m1_pair,
-        "m2": m2_pair,
-        "m3": m3_pair,
-        "m4": m4_pair,
-    }
-    fn = pairs[key]
-    h, w = frames[0].shape[:2]
-    imgs = [fn(frames[i], frames[i - 1], cfg) for i in range(1, len(frames))]
-    return np.stack(imgs) if imgs else np.zeros((0, h, w), np.int8)
+
+    def make(config: Any, first: NDArray[np.uint8], t0_us: int, state0: Any) -> ReferenceStep:
+        prev = [first]
+
+        def step(frame: NDArray[np.uint8], t_us: int) -> NDArray[np.int8]:
+            img = pair(frame, prev[0], config)
+            prev[0] = frame
+            return img
+
+        return step
+
+    return make
 
 
 def m5_step(
@@ -164,6 +147,64 @@ def m5_step(
     m = table[(np.abs(delta) * active) // theta]
     new = np.clip((cfg.history_weight * ref).astype(np.int16) + spk * m * theta, 0, 255)
     return labels(spk > 0, spk < 0, cfg), new.astype(np.int16)
+
+
+def m5_reference(cfg: M5Config, first: NDArray[np.uint8], t0_us: int, state0: Any) -> ReferenceStep:
+    """M5's :data:`~nrtool.emulate.base.ReferenceFactory`: R₀, then :func:`m5_step` per frame.
+
+    The stepper is fed every frame, the first included; the images of the first
+    ``m5_warmup_frames`` frames are blank.
+    """
+    if cfg.m5_ref_init == "first_frame":
+        ref = cv2.cvtColor(first, cv2.COLOR_BGR2GRAY).astype(np.int16)
+    else:
+        ref = np.full(first.shape[:2], cfg.m5_ref0, np.int16)
+    seen = 0
+
+    def step(frame: NDArray[np.uint8], t_us: int) -> NDArray[np.int8]:
+        nonlocal ref, seen
+        img, ref = m5_step(frame, ref, cfg)
+        if seen < cfg.m5_warmup_frames:
+            img[:] = 0
+        seen += 1
+        return img
+
+    return step
+
+
+def run(
+    method: str,
+    frames: Sequence[NDArray[np.uint8]],
+    cfg: EmulatorConfig,
+    t_us: Sequence[int] | None = None,
+) -> NDArray[np.int8]:
+    """Event images of ``method`` over ``frames`` with its plain-numpy counterpart.
+
+    Args:
+        method: a registered method whose declaration has a ``reference``.
+        frames: BGR uint8 (H, W, 3) frames.
+        cfg: the method's config.
+        t_us: frame times in µs (default 0, 33 333, … : 30 fps).
+
+    Returns:
+        int8, shape (n − 1, H, W), or (n, H, W) for a method that ``emits_first`` (M5).
+
+    Raises:
+        ValueError: the method declares no reference.
+    """
+    cls = emulator_class(method)
+    make = cls.capabilities.reference
+    if make is None:
+        msg = f"{method}: the method declares no reference implementation"
+        raise ValueError(msg)
+    times = [round(k * 1e6 / 30) for k in range(len(frames))] if t_us is None else list(t_us)
+    # The fast emulator's initial state carries the draws a stochastic method shares (DVS).
+    state0 = cls(cfg, np.random.default_rng(0)).init_state(frames[0], int(times[0]))
+    step = make(cfg, frames[0], int(times[0]), state0)
+    first = 0 if cls.emits_first else 1
+    imgs = [step(frames[i], int(times[i])) for i in range(first, len(frames))]
+    h, w = frames[0].shape[:2]
+    return np.stack(imgs) if imgs else np.zeros((0, h, w), np.int8)
 
 
 def dvs_clean_interval(

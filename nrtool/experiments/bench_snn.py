@@ -50,6 +50,15 @@ import numpy as np
 from nrtool.decode.config import DecodeConfig
 from nrtool.decode.decoders import fst_decoder
 from nrtool.decode.fst import activation_map, first_spike_times, obstacle_points
+from nrtool.snn.backends import NumbaBackend, make_backend
+from nrtool.snn.bench import event_image
+from nrtool.snn.bench import run as backend_rows
+from nrtool.snn.config import SnnConfig
+from nrtool.snn.encode import encode_images
+from nrtool.snn.functional import lif_params
+from nrtool.snn.networks import build_network
+from nrtool.snn.runner import present
+from nrtool.transforms.event_image import rate_map
 
 __all__ = ["PEERS", "peer_rows", "run"]
 
@@ -75,8 +84,6 @@ def run(quick: bool = False, peer: str = "bindsnet") -> list[dict[str, Any]]:
     Raises:
         ValueError: an unknown peer.
     """
-    from nrtool.snn.bench import run as backend_rows
-
     if peer not in PEERS:
         msg = f"peer must be one of {', '.join(PEERS)}, got {peer!r}"
         raise ValueError(msg)
@@ -87,7 +94,7 @@ def run(quick: bool = False, peer: str = "bindsnet") -> list[dict[str, Any]]:
 
 
 def _not_installed(status: str) -> list[dict[str, Any]]:
-    from nrtool.snn.peer_bindsnet import INSTALL_HINT
+    from nrtool.snn.peer_bindsnet import INSTALL_HINT  # imports torch: only for the peer
 
     return [{"peer": "bindsnet", "status": status, "hint": INSTALL_HINT}]
 
@@ -107,7 +114,7 @@ def peer_rows(
     Returns:
         The rows, or the single "not installed" row.
     """
-    from nrtool.snn.peer_bindsnet import (
+    from nrtool.snn.peer_bindsnet import (  # imports torch: only for the peer
         PeerUnavailableError,
         bindsnet_available,
         bindsnet_version,
@@ -137,7 +144,6 @@ def peer_rows(
 
 
 def _images(batch: int, density: float, n_sets: int, seed: int) -> list[Any]:
-    from nrtool.snn.bench import event_image
 
     rng = np.random.default_rng(seed)
     return [np.stack([event_image(density, rng) for _ in range(batch)]) for _ in range(n_sets)]
@@ -145,12 +151,7 @@ def _images(batch: int, density: float, n_sets: int, seed: int) -> list[Any]:
 
 def _identity(batch: int, sets: list[Any], n_pres: int) -> tuple[bool, int, list[str]]:
     """Feed the same trains to BindsNET and to every nrtool backend; compare every layer."""
-    from nrtool.snn.backends import make_backend
-    from nrtool.snn.config import SnnConfig
-    from nrtool.snn.encode import encode_images
-    from nrtool.snn.functional import lif_params
-    from nrtool.snn.networks import build_network
-    from nrtool.snn.peer_bindsnet import BindsnetPeer
+    from nrtool.snn.peer_bindsnet import BindsnetPeer  # imports torch: only for the peer
 
     cfg = SnnConfig()
     spec = build_network(cfg)
@@ -176,13 +177,7 @@ def _identity(batch: int, sets: list[Any], n_pres: int) -> tuple[bool, int, list
 def _peer_row(batch: int, density: float, quick: bool) -> dict[str, Any]:
     import torch
 
-    from nrtool.snn.backends import NumbaBackend
-    from nrtool.snn.config import SnnConfig
-    from nrtool.snn.functional import lif_params
-    from nrtool.snn.networks import build_network
-    from nrtool.snn.peer_bindsnet import BindsnetPeer
-    from nrtool.snn.runner import present
-    from nrtool.transforms.event_image import rate_map
+    from nrtool.snn.peer_bindsnet import BindsnetPeer  # imports torch: only for the peer
 
     cfg = SnnConfig()
     dcfg = DecodeConfig()

@@ -40,6 +40,12 @@ from typing import Any
 
 import numpy as np
 
+from nrtool.core.seeding import stage_rng
+from nrtool.emulate import make_emulator
+from nrtool.experiments.scenarios import get_scenario
+from nrtool.experiments.trial import build_trial, run_setup
+from nrtool.snn.runner import preprocess
+
 __all__ = ["BENCH_SETS", "SIM_S", "fixed_path_statistics", "run", "trial_once"]
 
 SIM_S = 12.0  # simulated seconds of the benchmark trial
@@ -71,9 +77,6 @@ def trial_once(
     feedback: str, sim_s: float, params: str | None = "paper-sim", renderer: str = DEFAULT_RENDERER
 ) -> dict[str, Any]:
     """Run the benchmark trial once; return wall time and the per-stage breakdown."""
-    from nrtool.experiments.scenarios import get_scenario
-    from nrtool.experiments.trial import build_trial, run_setup
-
     setup = build_trial(
         get_scenario("12"), feedback, params, 0,
         overrides=[f"motion.timeout_s={sim_s}", "motion.delta_g=1e-6",
@@ -110,12 +113,6 @@ def fixed_path_statistics(params: str, renderer: str, sim_s: float) -> dict[str,
         events), ``input_pixels_obstacle`` / ``input_pixels_away`` (mean active SNN input
         pixels per pair with the scenario's obstacle / with every obstacle 3 m away).
     """
-    from nrtool.core.seeding import stage_rng
-    from nrtool.emulate import make_emulator
-    from nrtool.experiments.scenarios import get_scenario
-    from nrtool.experiments.trial import build_trial, run_setup
-    from nrtool.snn.runner import preprocess
-
     out: dict[str, float] = {}
     for away in (False, True):
         setup = build_trial(
@@ -127,6 +124,9 @@ def fixed_path_statistics(params: str, renderer: str, sim_s: float) -> dict[str,
         res = run_setup(setup, record_frames=True, render_all_ticks=True)
         fcfg = setup.resolved.feedback
         emu = make_emulator(fcfg.method.lower(), dict(fcfg.emulate), stage_rng(0, "emulate"))
+        if res.frames is None:  # record_frames=True keeps every rendered frame
+            msg = "the benchmark trial kept no frames"
+            raise RuntimeError(msg)
         frames, ts = res.frames.frames, res.frames.t
         n_on = n_off = pixels = 0
         for i in range(1, len(frames)):

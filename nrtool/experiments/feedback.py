@@ -19,13 +19,15 @@ noise) is drawn from generators derived from the trial seed; the weights come fr
 
 One call of the feedback is one perception iteration (the contract of
 :class:`nrtool.plan.protocols.Feedback`): the frames rendered since the previous call are
-emulated in order, and the **newest** event image is presented to the network and decoded. With
-the ``pair`` frame policy (stateless differencing emulators M0–M4) only the last two frames
-matter: the newest event image is the difference of the newest frame and the one before it, so
-the emulator is re-initialised on the older one (any earlier frame in the call would only give an
-image that is dropped). When a call has a single frame and no predecessor (the first frame of a
-trial) there is no event image yet: φ stays as it was and nothing is presented, like the ROS
-SNN node that has not received an event image.
+emulated in order, and the **newest** event image is presented to the network and decoded. The
+loop's frame policy follows the method's declaration (``capabilities.frame_policy``): ``pair``
+for a ``"pairwise"`` method (the stateless differencing emulators M0–M4), ``all`` for a
+``"stateful"`` one. With ``pair`` only the last two frames matter: the newest event image is
+the difference of the newest frame and the one before it, so the emulator is re-initialised on
+the older one (any earlier frame in the call would only give an image that is dropped). When a
+call has a single frame and no predecessor (the first frame of a trial) there is no event image
+yet: φ stays as it was and nothing is presented, like the ROS SNN node that has not received an
+event image.
 """
 
 from __future__ import annotations
@@ -41,11 +43,16 @@ from pydantic import Field
 
 from nrtool.core.config import StageConfig, build_config
 from nrtool.core.frames import FrameStream
+from nrtool.core.records import SpikeRecord
 from nrtool.core.seeding import stage_rng
+from nrtool.decode import DECODERS, AvoidanceDecoder
 from nrtool.decode.config import DecodeConfig
+from nrtool.emulate import Emulator, make_emulator
 from nrtool.errors import ConfigError
 from nrtool.plan.protocols import FeedbackResult, FramePolicy
 from nrtool.snn.config import SnnConfig
+from nrtool.snn.networks import build_network
+from nrtool.snn.runner import SnnRunner, preprocess
 
 __all__ = [
     "FEEDBACK_KEYS",
@@ -62,7 +69,6 @@ __all__ = [
 Mode = Literal["snn", "raw-events", "random-events"]
 #: top-level override keys that belong to the feedback (the rest configure the loop)
 FEEDBACK_KEYS = ("method", "emulate", "snn", "decode")
-_STATELESS = frozenset({"m0", "m1", "m2", "m3", "m4"})
 
 
 class FeedbackConfig(StageConfig):
@@ -110,7 +116,7 @@ class Presentation:
 
 @dataclass(slots=True)
 class _State:
-    emu: Any = None
+    emu: Any = None  # the emulator's own state type (opaque here)
     hist_t: list[int] = field(default_factory=list)
     presentations: list[Presentation] = field(default_factory=list)
 
@@ -132,17 +138,16 @@ class PipelineFeedback:
     def __init__(
         self, mode: Mode, config: FeedbackConfig, seed: int = 0, *, record: bool = False
     ) -> None:
-        from nrtool.decode import DECODERS, AvoidanceDecoder
-        from nrtool.emulate import make_emulator
-        from nrtool.snn.runner import SnnRunner
-
         self.mode: Mode = mode
         self.config = config
         self.seed = int(seed)
         self.record = record
         method = config.method.strip().lower()
-        self._emulator = make_emulator(method, dict(config.emulate), stage_rng(seed, "emulate"))
-        self._policy: FramePolicy = "pair" if method in _STATELESS else "all"
+        self._emulator: Emulator = make_emulator(
+            method, dict(config.emulate), stage_rng(seed, "emulate")
+        )
+        pairwise = self._emulator.capabilities.frame_policy == "pairwise"
+        self._policy: FramePolicy = "pair" if pairwise else "all"
         dec_name = {"snn": config.decode.decoder, "raw-events": "raw-events"}.get(
             mode, "random-events"
         )
@@ -157,7 +162,7 @@ class PipelineFeedback:
 
     @property
     def frame_policy(self) -> FramePolicy:
-        """``pair`` for M0–M4, ``all`` for the stateful M5 and the DVS model."""
+        """``pair`` for a pairwise method (M0–M4), ``all`` for a stateful one (M5, DVS)."""
         return self._policy
 
     @property
@@ -173,9 +178,8 @@ class PipelineFeedback:
         self._pf.reset()
         self._rng_snn = stage_rng(self.seed, "snn", "poisson")
         self._rng_dec = stage_rng(self.seed, "decode", self.decoder_name)
-        if hasattr(self._emulator, "rng"):
-            # the DVS model draws its noise from its own generator: restart it too
-            self._emulator.rng = stage_rng(self.seed, "emulate")
+        # The emulator needs no restart: a stochastic one restarts its generator from its seed
+        # at every init_state (the emulator contract), and the new _State starts from None.
         self._phi = np.zeros(3)
 
     def _emulate(self, frames: FrameStream) -> tuple[NDArray[np.int8] | None, int]:
@@ -202,9 +206,6 @@ class PipelineFeedback:
 
     def __call__(self, frames: FrameStream) -> FeedbackResult:
         """One perception iteration (see the module docstring)."""
-        from nrtool.core.records import SpikeRecord
-        from nrtool.snn.runner import preprocess
-
         t0 = time.perf_counter()
         image, t_us = self._emulate(frames)
         t1 = time.perf_counter()
@@ -256,8 +257,6 @@ class PipelineFeedback:
 
 
 def _output_hw(cfg: SnnConfig) -> tuple[int, int]:
-    from nrtool.snn.networks import build_network
-
     shape = build_network(cfg).layers[-1].out_shape
     return int(shape[-2]), int(shape[-1])
 

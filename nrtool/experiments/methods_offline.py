@@ -8,10 +8,11 @@ output in a period of T_sim"):
 1. **Frames.** The frames of a video, image folder or recording, in BGR, resized to the emulator
    input size (``size``; default the frames' own) with OpenCV's area interpolation.
 2. **Event images.** For each method M and frame index k, the event image of the transition
-   k → k + 1 (int8, +1 ON, −1 OFF, 0 none, at the emulator size). The stateless differencing
-   methods M0–M4 emulate the pair alone (their image depends on the two frames only); the
-   stateful M5 and DVS model run from frame 0 with their state carried over, as they do in the
-   closed loop (``nrtool.experiments.feedback``: frame policy ``all``), and the image of the
+   k → k + 1 (int8, +1 ON, −1 OFF, 0 none, at the emulator size). Methods declared
+   ``"pairwise"`` (``capabilities.frame_policy``: the stateless differencing methods M0–M4)
+   emulate the pair alone (their image depends on the two frames only); the stateful ones (M5,
+   the DVS model) run from frame 0 with their state carried over, as they do in the closed
+   loop (``nrtool.experiments.feedback``: frame policy ``all``), and the image of the
    transition k → k + 1 is kept. The DVS model's noise comes from
    ``stage_rng(seed, "methods", "emulate", M)``.
 3. **SNN input.** :func:`nrtool.snn.runner.preprocess`: binary erosion ``s_BE`` at the emulator
@@ -36,7 +37,7 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,16 +45,23 @@ from numpy.typing import NDArray
 from nrtool.core.frames import FrameStream
 from nrtool.core.geometry import SensorGeometry
 from nrtool.core.seeding import stage_rng
+from nrtool.decode import DECODERS
+from nrtool.emulate import emulate, make_emulator
+from nrtool.emulate.job import open_frames
 from nrtool.errors import ConfigError, ReaderError
+from nrtool.snn.runner import SnnRunner, preprocess
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
+    from nrtool.decode.config import DecodeConfig
+    from nrtool.snn.config import SnnConfig
+
 __all__ = [
     "DEFAULT_PAIR_COUNT",
     "FIGURES",
-    "STATELESS_METHODS",
     "MethodsResult",
+    "SnnDecodeConfig",
     "compare_methods_on_pairs",
     "default_pairs",
     "emulate_pairs",
@@ -65,11 +73,23 @@ __all__ = [
     "spikes_figure",
 ]
 
+
+class SnnDecodeConfig(Protocol):
+    """The ``snn``/``decode`` config of a run (``offline_snn.snn_run_config``)."""
+
+    @property
+    def snn(self) -> SnnConfig:
+        """Preprocessing, encoding and network."""
+        ...
+
+    @property
+    def decode(self) -> DecodeConfig:
+        """Decoder options."""
+        ...
+
+
 #: Pairs chosen when none are given.
 DEFAULT_PAIR_COUNT = 3
-#: Methods whose event image of (k, k + 1) depends on the two frames alone (the closed loop's
-#: ``pair`` frame policy); the others run from frame 0.
-STATELESS_METHODS = frozenset({"m0", "m1", "m2", "m3", "m4"})
 #: Figures written by a run of kind ``methods``, in order.
 FIGURES = ("event_images.png", "spikes.png")
 #: Guard on the frames held in memory (uint8 BGR at the emulator size).
@@ -133,8 +153,6 @@ def read_frames(
         ReaderError: no frame stream, no frames, or timestamps that do not increase.
         ConfigError: the frames would exceed :data:`MAX_FRAME_BYTES`.
     """
-    from nrtool.emulate.job import open_frames
-
     p = Path(path)
     rec = open_frames(p)
     parts: list[FrameStream] = []
@@ -193,8 +211,6 @@ def emulate_pairs(
     Raises:
         ConfigError: an index outside the frames.
     """
-    from nrtool.emulate import emulate, make_emulator
-
     n = len(frames)
     bad = [k for k in pairs if not 0 <= k <= n - 2]
     if bad:
@@ -205,7 +221,7 @@ def emulate_pairs(
     params = emu.config.model_dump(mode="json")
     h, w = frames.frames.shape[1:3]
     out = np.zeros((len(pairs), h, w), np.int8)
-    if key in STATELESS_METHODS:
+    if emu.capabilities.frame_policy == "pairwise":
         for i, k in enumerate(pairs):
             stacks = list(emulate(frames[k : k + 2], emu))
             out[i] = np.concatenate([s.images for s in stacks])[-1]
@@ -321,7 +337,7 @@ def compare_methods_on_pairs(
     frames: FrameStream,
     methods: Sequence[str],
     pairs: Sequence[int],
-    cfg: Any,
+    cfg: SnnDecodeConfig,
     *,
     method_items: Mapping[str, Sequence[str]] | None = None,
     seed: int = 0,
@@ -339,9 +355,6 @@ def compare_methods_on_pairs(
     Raises:
         ConfigError: a bad method option or a pair outside the frames.
     """
-    from nrtool.decode import DECODERS
-    from nrtool.snn.runner import SnnRunner, preprocess
-
     names = [m.strip().lower() for m in methods]
     ks = [int(k) for k in pairs]
     items = {k.lower(): list(v) for k, v in (method_items or {}).items()}
@@ -408,7 +421,7 @@ def compare_methods_on_pairs(
 
 def run_methods_file(
     path: str | Path,
-    cfg: Any,
+    cfg: SnnDecodeConfig,
     *,
     methods: Sequence[str],
     pairs: Sequence[int] | None = None,

@@ -14,7 +14,6 @@ import re
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -23,17 +22,28 @@ from numpy.typing import NDArray
 
 from nrtool.core.config import StageConfig, build_config
 from nrtool.core.events import EventArray
-from nrtool.errors import ConfigError, ReaderError
+from nrtool.core.records import SpikeRecord
+from nrtool.core.seeding import stage_rng
+from nrtool.decode import DECODERS, AvoidanceDecoder, PFResult
+from nrtool.decode.config import DecodeConfig
+from nrtool.errors import ConfigError, ReaderError, SnnError
+from nrtool.io import open_recording
+from nrtool.snn.config import SnnConfig
+from nrtool.snn.runner import SnnRunner, preprocess
+from nrtool.transforms.event_image import event_images_from_events
 
 __all__ = [
     "OfflineSnnResult",
     "SnnInput",
+    "SnnRunConfig",
     "bin_events",
     "load_snn_input",
     "parse_duration_us",
     "run_offline_snn",
+    "snn_metrics",
     "snn_run_config",
     "snn_run_model",
+    "snn_step_columns",
 ]
 
 _DUR_RE = re.compile(r"^\s*([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*(us|µs|ms|s)\s*$")
@@ -62,24 +72,23 @@ def parse_duration_us(text: str, option: str = "--window") -> int:
     return int(us)
 
 
-@cache
-def snn_run_model() -> type[StageConfig]:
+class SnnRunConfig(StageConfig):
+    """Stage parameters of an offline SNN run: ``snn.*`` and ``decode.*``."""
+
+    snn: SnnConfig = SnnConfig()
+    decode: DecodeConfig = DecodeConfig()
+
+
+def snn_run_model() -> type[SnnRunConfig]:
     """The root config of an offline run: ``snn.*`` and ``decode.*`` keys."""
-    from nrtool.decode.config import DecodeConfig
-    from nrtool.snn.config import SnnConfig
-
-    class SnnRunConfig(StageConfig):
-        """Stage parameters of an offline SNN run: ``snn.*`` and ``decode.*``."""
-
-        snn: SnnConfig = SnnConfig()
-        decode: DecodeConfig = DecodeConfig()
-
     return SnnRunConfig
 
 
-def snn_run_config(base: dict[str, Any] | None = None, overrides: Sequence[str] = ()) -> Any:
+def snn_run_config(
+    base: dict[str, Any] | None = None, overrides: Sequence[str] = ()
+) -> SnnRunConfig:
     """Validate ``snn``/``decode`` values plus dotted overrides (ConfigError on a bad key)."""
-    return build_config(snn_run_model(), base or {}, list(overrides))
+    return build_config(SnnRunConfig, base or {}, list(overrides))
 
 
 @dataclass(frozen=True)
@@ -124,8 +133,6 @@ def bin_events(
         ``(images int8 (n, H, W), t_us int64 (n,), n_events int64 (n,))``; in window mode image
         k covers ``[t0 + k·w, t0 + (k+1)·w)`` and is stamped with its end.
     """
-    from nrtool.transforms.event_image import event_images_from_events
-
     h, w = events.sensor.shape
     empty = (np.zeros((0, h, w), np.int8), np.zeros(0, np.int64), np.zeros(0, np.int64))
     if window_us is not None:
@@ -178,7 +185,11 @@ def _check_image_budget(
 
 
 def load_snn_input(
-    path: Path, *, frames: bool | None = None, window: str | None = None
+    path: Path,
+    *,
+    frames: bool | None = None,
+    window: str | None = None,
+    format: str | None = None,
 ) -> SnnInput:
     """Read a recording's event stream and bin it into event images.
 
@@ -187,18 +198,17 @@ def load_snn_input(
         frames: True: one image per frame; False: fixed windows; None: frames for emulated data
             (``nrtool emulate`` output), windows otherwise.
         window: the window length (``"33ms"``); default 33 ms in window mode.
+        format: reader name (:data:`nrtool.io.READERS`); None detects the format.
 
     Raises:
         ReaderError: no event stream, or no events.
         ConfigError: ``frames`` and ``window`` both given, a bad window, or a binning that
             would give more than :data:`MAX_FRAME_IMAGES` images or :data:`MAX_IMAGE_BYTES`.
     """
-    from nrtool.io import open_recording
-
     if frames and window is not None:
         msg = "--frames and --window exclude each other"
         raise ConfigError(msg)
-    with open_recording(path) as rec:
+    with open_recording(path, format=format) as rec:
         if not rec.streams_of("events"):
             msg = f"{path}: the recording has no event stream"
             raise ReaderError(msg)
@@ -256,8 +266,8 @@ class OfflineSnnResult:
     backend: str
     layer_names: tuple[str, ...]
     best: int
-    best_record: Any
-    best_field: Any
+    best_record: SpikeRecord
+    best_field: PFResult
     wall_s: float
 
     def __len__(self) -> int:
@@ -266,7 +276,7 @@ class OfflineSnnResult:
 
 def run_offline_snn(
     data: SnnInput,
-    cfg: Any,
+    cfg: SnnRunConfig,
     seed: int,
     *,
     on_step: Callable[[], None] | None = None,
@@ -279,11 +289,10 @@ def run_offline_snn(
         seed: root seed; the Poisson trains and the random-event ablation draw from their own
             stage generators (``stage_rng(seed, "snn", "poisson")``…).
         on_step: called after every presentation (progress bars).
-    """
-    from nrtool.core.seeding import stage_rng
-    from nrtool.decode import DECODERS, AvoidanceDecoder
-    from nrtool.snn.runner import SnnRunner, preprocess
 
+    Raises:
+        SnnError: ``data`` holds no event image.
+    """
     scfg, dcfg = cfg.snn, cfg.decode
     decoder = DECODERS.get(dcfg.decoder)
     runner = SnnRunner(scfg)
@@ -296,7 +305,9 @@ def run_offline_snn(
         "layer_counts", "synops", "compute_ms", "snn_ms", "decode_ms",
     )  # fmt: skip
     rows: dict[str, list[Any]] = {k: [] for k in names}
-    best, best_points, best_rec, best_field = 0, -1, None, None
+    best, best_points = 0, -1
+    best_rec: SpikeRecord | None = None
+    best_field: PFResult | None = None
     t_start = time.perf_counter()
     for k in range(len(data.images)):
         a = time.perf_counter()
@@ -324,6 +335,9 @@ def run_offline_snn(
             rows[name].append(value)
         if on_step is not None:
             on_step()
+    if best_rec is None or best_field is None:
+        msg = "no event images to present (the input binned into none)"
+        raise SnnError(msg)
     steps = {k: np.stack([np.asarray(x) for x in v]) for k, v in rows.items()}
     return OfflineSnnResult(
         steps,
@@ -334,3 +348,49 @@ def run_offline_snn(
         best_field,
         time.perf_counter() - t_start,
     )
+
+
+def snn_step_columns(result: OfflineSnnResult) -> dict[str, NDArray[Any]]:
+    """The per-presentation columns of ``steps.npz`` (recipe kind ``snn``).
+
+    Returns:
+        ``t_us`` int64 (n,) [µs]; counts (n,) ``n_input_events``, ``n_active_pixels``,
+        ``output_spikes`` (output layer), ``spikes_all`` (every layer but the input),
+        ``obstacle_points``, ``synops``; float64 ``phi_img`` (n, 2) [px], ``phi_ee`` (n, 3)
+        [m/s]; ``snn_ms``, ``decode_ms`` (n,) wall time per presentation [ms].
+    """
+    st = result.steps
+    n = len(result)
+    return {
+        "t_us": st["t_us"],
+        "n_input_events": st["n_input_events"],
+        "n_active_pixels": st["n_active_pixels"],
+        "output_spikes": st["output_spikes"].reshape(n, -1).sum(axis=1),
+        "spikes_all": st["layer_counts"][:, 1:].sum(axis=1),
+        "obstacle_points": st["obstacle_mask"].reshape(n, -1).sum(axis=1),
+        "synops": st["synops"],
+        "phi_img": np.asarray(st["phi_img"], np.float64)[:, :2],
+        "phi_ee": np.asarray(st["phi_ee"], np.float64)[:, :3],
+        "snn_ms": st["snn_ms"],
+        "decode_ms": st["decode_ms"],
+    }
+
+
+def snn_metrics(cols: dict[str, NDArray[Any]]) -> dict[str, float | int]:
+    """Means over the presentations of :func:`snn_step_columns` (the ``metrics`` of the run)."""
+    phi_norm = np.linalg.norm(cols["phi_ee"], axis=1)
+    return {
+        "presentations": len(cols["t_us"]),
+        "input_events_mean": float(cols["n_input_events"].mean()),
+        "active_pixels_mean": float(cols["n_active_pixels"].mean()),
+        "output_spikes_mean": float(cols["output_spikes"].mean()),
+        "spikes_all_mean": float(cols["spikes_all"].mean()),
+        "synops_mean": float(cols["synops"].mean()),
+        "obstacle_points_mean": float(cols["obstacle_points"].mean()),
+        "obstacle_frac": float(np.mean(cols["obstacle_points"] > 0)),
+        "phi_ee_norm_mean": float(phi_norm.mean()),
+        "phi_ee_norm_max": float(phi_norm.max()),
+        "phi_u_mean": float(cols["phi_img"][:, 0].mean()),
+        "phi_v_mean": float(cols["phi_img"][:, 1].mean()),
+        "snn_ms_median": float(np.median(cols["snn_ms"])),
+    }

@@ -37,9 +37,29 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from nrtool.core.documents import METRICS, ReplayDocument
 from nrtool.core.trajectory import Trajectory
 from nrtool.errors import ConfigError, ReaderError, SimError
-from nrtool.experiments.scenarios import Scenario
+from nrtool.experiments.scenarios import Scenario, get_scenario
+from nrtool.experiments.trial_files import check_output_dir
+from nrtool.experiments.trial_stats import perception_means
+from nrtool.io import open_recording
+from nrtool.io.ros.recording import MessageRecording
+from nrtool.io.trajectory_h5 import (
+    is_trajectory_h5,
+    read_perception_h5,
+    read_trajectory_h5,
+    write_trajectory_h5,
+)
+from nrtool.metrics.trajectory import trial_metrics
+from nrtool.reporting.trial_plots import plot_trajectory
+from nrtool.sim._pybullet import pb
+from nrtool.sim.assets import AssetCache
+from nrtool.sim.collisions import pair_overlaps
+from nrtool.sim.loop import TOOL_ROTATION
+from nrtool.sim.robot import EE_COLLISION_LINKS, Gen3, write_gen3_urdf
+from nrtool.sim.scenes import SceneBuilder
+from nrtool.sim.world import World
 
 __all__ = ["load_pose_recording", "replay_kinematic", "replay_recording"]
 
@@ -85,19 +105,16 @@ def _pick_topic(topics: list[str], given: str | None, pattern: re.Pattern[str]) 
 
 
 def _bag_poses(
-    path: Path, ee_topic: str | None, obstacle_topic: str | None
+    path: Path, ee_topic: str | None, obstacle_topic: str | None, format: str | None = None
 ) -> tuple[dict[str, NDArray[Any]], dict[str, Any]] | None:
     """Arrays ``t``, ``y`` (and ``obstacle``) and the topics used, from a bag/MCAP file.
 
     Returns None when ``path`` is not a topic-based recording.
     """
-    from nrtool.io import open_recording
-    from nrtool.io.messages import MessageRecording
-
     try:
-        rec = open_recording(path)
+        rec = open_recording(path, format=format)
     except ReaderError:
-        if path.is_dir() or path.suffix.lower() in _BAG_SUFFIXES:
+        if format is not None or path.is_dir() or path.suffix.lower() in _BAG_SUFFIXES:
             raise  # a damaged bag: its reader's message says what is wrong
         return None
     with rec:
@@ -136,11 +153,16 @@ def _bag_poses(
 
 
 def load_pose_recording(
-    path: Path, *, ee_topic: str | None = None, obstacle_topic: str | None = None
+    path: Path,
+    *,
+    ee_topic: str | None = None,
+    obstacle_topic: str | None = None,
+    format: str | None = None,
 ) -> tuple[dict[str, NDArray[Any]], dict[str, Any]]:
     """Read a pose recording (module docstring) into arrays and metadata.
 
-    ``ee_topic`` / ``obstacle_topic`` select the pose topics of a bag or MCAP file.
+    ``ee_topic`` / ``obstacle_topic`` select the pose topics of a bag or MCAP file; ``format``
+    names the reader of a topic-based recording (skipping the suffix rules).
 
     Returns:
         ``(arrays, meta)``: arrays ``t`` (n,), ``y`` (n, 3) and optionally ``obstacle``,
@@ -149,17 +171,22 @@ def load_pose_recording(
     Raises:
         ReaderError: missing file, unknown format or bad content.
     """
-    from nrtool.experiments.trial import is_trajectory_h5, read_trajectory_h5
-
     p = Path(path)
     if not p.exists():
         msg = f"--from-recording {p}: file not found"
         raise ReaderError(msg)
     suffix = p.suffix.lower()
     meta: dict[str, Any] = {}
-    if suffix in (".h5", ".hdf5") and is_trajectory_h5(p):
+    arrays: dict[str, NDArray[Any]]
+    if format is not None:  # a reader named by the user: a topic-based recording
+        bag = _bag_poses(p, ee_topic, obstacle_topic, format)
+        if bag is None:
+            msg = f"--from-recording {p}: the {format} reader found no pose topics"
+            raise ReaderError(msg)
+        arrays, meta = bag
+    elif suffix in (".h5", ".hdf5") and is_trajectory_h5(p):
         tr = read_trajectory_h5(p)
-        arrays: dict[str, NDArray[Any]] = dict(tr.arrays())
+        arrays = dict(tr.arrays())
         meta = {**tr.meta, "reason": tr.reason, "pair_names": list(tr.pair_names)}
     elif suffix == ".npz":
         try:
@@ -218,14 +245,6 @@ def replay_kinematic(
     Returns:
         A trajectory with the recorded samples and the recomputed ``overlap`` (and ``q``).
     """
-    from nrtool.sim._pybullet import pb
-    from nrtool.sim.assets import AssetCache
-    from nrtool.sim.collisions import pair_overlaps
-    from nrtool.sim.loop import TOOL_ROTATION
-    from nrtool.sim.robot import EE_COLLISION_LINKS, Gen3, write_gen3_urdf
-    from nrtool.sim.scenes import SceneBuilder
-    from nrtool.sim.world import World
-
     spec = scenario.trial_spec()
     t = np.asarray(arrays["t"], np.float64)
     y = np.asarray(arrays["y"], np.float64)
@@ -309,8 +328,6 @@ def replay_kinematic(
 def _scenario_from(meta: dict[str, Any], scenario: Scenario | None, path: Path) -> Scenario:
     if scenario is not None:
         return scenario
-    from nrtool.experiments.scenarios import get_scenario
-
     doc = meta.get("scenario_json")
     if isinstance(doc, str):
         return Scenario.model_validate(json.loads(doc))
@@ -332,7 +349,8 @@ def replay_recording(
     force: bool = False,
     ee_topic: str | None = None,
     obstacle_topic: str | None = None,
-) -> dict[str, Any]:
+    format: str | None = None,
+) -> ReplayDocument:
     """Replay a pose recording kinematically; write ``metrics.json``, ``trajectory.h5``, a plot.
 
     Args:
@@ -345,22 +363,15 @@ def replay_recording(
         force: overwrite a finished ``out_dir``.
         ee_topic: EE pose topic of a bag / MCAP (``TOPIC`` or ``TOPIC@CHILD_FRAME`` for TF).
         obstacle_topic: obstacle pose topic of a bag / MCAP (same syntax).
+        format: a reader name (:data:`nrtool.io.READERS`) to open ``path`` with, skipping the
+            suffix rules (a bag or MCAP file under another name).
 
     Returns:
         The content of ``metrics.json`` (``source_metrics`` too when the source has overlaps).
     """
-    from nrtool.experiments.trial import (
-        check_output_dir,
-        is_trajectory_h5,
-        perception_means,
-        plot_trajectory,
-        read_perception_h5,
-        write_json,
-        write_trajectory_h5,
+    arrays, meta = load_pose_recording(
+        path, ee_topic=ee_topic, obstacle_topic=obstacle_topic, format=format
     )
-    from nrtool.metrics.trajectory import trial_metrics
-
-    arrays, meta = load_pose_recording(path, ee_topic=ee_topic, obstacle_topic=obstacle_topic)
     sc = _scenario_from(meta, scenario, path)
     check_output_dir(out_dir, force)
     dg = float(delta_g if delta_g is not None else meta.get("delta_g", 0.03))
@@ -371,19 +382,21 @@ def replay_recording(
         perception = read_perception_h5(path)
         if perception:
             metrics.update(perception_means(perception))
-    doc: dict[str, Any] = {
-        "source": str(path),
-        "scenario": sc.model_dump(mode="json"),
-        "mode": "from-recording",
-        "joint_states": "recorded" if np.shape(arrays.get("q", ()))[1:] == (7,) else "ik",
-        "metrics": metrics,
-        "trajectory_sha256": traj.digest(),
-    }
+    extra: dict[str, Any] = {}
     src_overlap = arrays.get("overlap")
     if src_overlap is not None and np.shape(src_overlap) == traj.overlap.shape:
-        doc["overlap_agreement"] = float(np.mean(np.asarray(src_overlap) == traj.overlap))
+        extra["overlap_agreement"] = float(np.mean(np.asarray(src_overlap) == traj.overlap))
+    doc = ReplayDocument(
+        source=str(path),
+        scenario=sc.model_dump(mode="json"),
+        mode="from-recording",
+        joint_states="recorded" if np.shape(arrays.get("q", ()))[1:] == (7,) else "ik",
+        metrics=metrics,
+        trajectory_sha256=traj.digest(),
+        **extra,
+    )
     write_trajectory_h5(out_dir / "trajectory.h5", traj)
     if plot:
         plot_trajectory(out_dir / "trajectory.png", traj)
-    write_json(out_dir / "metrics.json", doc)
+    doc.write(out_dir / METRICS)
     return doc

@@ -31,6 +31,7 @@ __all__ = [
     "Recording",
     "StreamInfo",
     "StreamKind",
+    "recording_start_us",
 ]
 
 StreamKind = Literal["events", "frames", "imu", "triggers", "other"]
@@ -380,3 +381,30 @@ def window_slice(t: np.ndarray[Any, Any], start_us: int | None, stop_us: int | N
     i0 = 0 if start_us is None else int(np.searchsorted(t, start_us, side="left"))
     i1 = len(t) if stop_us is None else int(np.searchsorted(t, stop_us, side="left"))
     return slice(i0, max(i0, i1))
+
+
+def _first_t(rec: Recording, s: StreamInfo) -> int | None:
+    """First timestamp of a stream (µs): from its metadata, else from its first chunk."""
+    if s.t_start_us is not None:
+        return s.t_start_us
+    if s.kind == "events":
+        ev = next(rec.events(s.name, chunk_size=1), None)
+        return int(ev.t[0]) if ev is not None and len(ev) else None
+    fr = next(rec.frames(s.name, chunk_size=1), None)
+    return int(fr.t[0]) if fr is not None and len(fr) else None
+
+
+def recording_start_us(rec: Recording) -> int | None:
+    """The recording's first timestamp (µs), the origin of every ``--start``/``--stop``.
+
+    It is the earliest first timestamp of the event and frame streams; None when they are empty.
+    Streams of other kinds (IMU, poses, triggers) do not move it: a window selects events and
+    frames. The origin does not depend on which streams a command reads, so one ``--start``
+    selects the same instants in ``convert --stream``, ``convert --no-frames`` and ``emulate``.
+    """
+    starts = [
+        t
+        for s in rec.streams
+        if s.kind in ("events", "frames") and (t := _first_t(rec, s)) is not None
+    ]
+    return min(starts) if starts else None

@@ -23,7 +23,7 @@ from nrtool.core.geometry import SensorGeometry
 from nrtool.core.units import US_PER_S
 from nrtool.errors import ReaderError, WriterError
 from nrtool.io._chunks import StreamStats
-from nrtool.io.base import Recording, StreamInfo
+from nrtool.io.base import Recording, StreamInfo, recording_start_us
 
 __all__ = ["OUTPUT_SUFFIXES", "ConvertResult", "convert", "recording_start_us", "summarize"]
 
@@ -106,33 +106,6 @@ def _pick(rec: Recording, stream: str | None) -> tuple[StreamInfo | None, Stream
         msg = f"{rec.path}: stream {stream!r} is {s.kind}, not events or frames"
         raise ReaderError(msg)
     return (ev[0] if ev else None), (fr[0] if fr else None)
-
-
-def _first_t(rec: Recording, s: StreamInfo) -> int | None:
-    """First timestamp of a stream (µs): from its metadata, else from its first chunk."""
-    if s.t_start_us is not None:
-        return s.t_start_us
-    if s.kind == "events":
-        ev = next(rec.events(s.name, chunk_size=1), None)
-        return int(ev.t[0]) if ev is not None and len(ev) else None
-    fr = next(rec.frames(s.name, chunk_size=1), None)
-    return int(fr.t[0]) if fr is not None and len(fr) else None
-
-
-def recording_start_us(rec: Recording) -> int | None:
-    """The recording's first timestamp (µs), the origin of every ``--start``/``--stop``.
-
-    It is the earliest first timestamp of the event and frame streams; None when they are empty.
-    Streams of other kinds (IMU, poses, triggers) do not move it: a window selects events and
-    frames. The origin does not depend on which streams a command reads, so one ``--start``
-    selects the same instants in ``convert --stream``, ``convert --no-frames`` and ``emulate``.
-    """
-    starts = [
-        t
-        for s in rec.streams
-        if s.kind in ("events", "frames") and (t := _first_t(rec, s)) is not None
-    ]
-    return min(starts) if starts else None
 
 
 def convert(

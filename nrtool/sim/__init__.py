@@ -6,8 +6,9 @@ The only package that imports pybullet at module level.
 from nrtool.sim.assets import AssetCache, default_cache_dir
 from nrtool.sim.camera import CameraConfig, WristCamera
 from nrtool.sim.collisions import OverlapCounter, pair_overlaps
-from nrtool.sim.loop import STAGES, LoopConfig, TrialResult, TrialSpec, run_trial
-from nrtool.sim.robot import ArmConfig, Gen3, gen3_urdf
+from nrtool.sim.gen3_model import gen3_urdf
+from nrtool.sim.loop import LoopConfig, TrialResult, TrialSpec, run_trial
+from nrtool.sim.robot import ArmConfig, Gen3
 from nrtool.sim.scenes import (
     BACKGROUNDS,
     ObstacleMotionSpec,
@@ -16,6 +17,7 @@ from nrtool.sim.scenes import (
     SceneSpec,
     TableSpec,
 )
+from nrtool.sim.stepper import STAGES
 from nrtool.sim.world import World
 
 __all__ = [

@@ -23,7 +23,6 @@ temporary name, then renamed, so concurrent processes never see partial files.
 from __future__ import annotations
 
 import functools
-import hashlib
 import math
 import os
 import struct
@@ -35,6 +34,9 @@ from typing import TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
+
+from nrtool.core.atomic import write_atomic
+from nrtool.core.hashing import short_digest
 
 __all__ = [
     "TEXTURES",
@@ -49,6 +51,7 @@ __all__ = [
     "rock_mesh",
     "spiky_sphere_mesh",
     "texture",
+    "write_content_file",
 ]
 
 _T = TypeVar("_T")
@@ -468,6 +471,21 @@ def mesh_to_obj(mesh: MeshData, name: str = "mesh") -> str:
 _OBJ_TEXT: dict[tuple[int, str], tuple[MeshData, bytes]] = {}
 
 
+def write_content_file(directory: Path, stem: str, suffix: str, data: bytes) -> Path:
+    """``directory/STEM_<sha256[:12]>SUFFIX`` holding ``data``, written once (atomic rename).
+
+    The name is content-addressed, so an existing file already holds ``data`` and is kept;
+    concurrent writers of the same asset each write their own partial and rename it.
+
+    Raises:
+        WriterError: the file cannot be written.
+    """
+    path = directory / f"{stem}_{short_digest(data)}{suffix}"
+    if not path.exists():
+        write_atomic(path, lambda fh: fh.write(data))
+    return path
+
+
 class AssetCache:
     """Content-addressed asset files on disk.
 
@@ -479,14 +497,7 @@ class AssetCache:
         self.root = (root or default_cache_dir()) / "assets-v1"
 
     def _write(self, stem: str, suffix: str, data: bytes) -> Path:
-        digest = hashlib.sha256(data).hexdigest()[:12]
-        path = self.root / f"{stem}_{digest}{suffix}"
-        if not path.exists():
-            self.root.mkdir(parents=True, exist_ok=True)
-            tmp = self.root / f".{path.name}.{os.getpid()}.tmp"
-            tmp.write_bytes(data)
-            tmp.replace(path)
-        return path
+        return write_content_file(self.root, stem, suffix, data)
 
     def texture_png(self, name: str) -> Path:
         """The PNG of a named texture."""

@@ -1,4 +1,4 @@
-"""Closed-loop stepper: pybullet Gen3 + wrist camera + pluggable φ feedback → Trajectory.
+"""Closed-loop trial: pybullet Gen3 + wrist camera + pluggable φ feedback → Trajectory.
 
 Time base: one master counter of physics steps (default 240 Hz). Every other rate must divide
 it exactly (checked): control (20 Hz), resolved-rate twist execution (120 Hz), camera (30 Hz)
@@ -23,50 +23,64 @@ Per physics step s (t = s/f_phys), in this order:
    sample; stop on termination;
 5. resolved-rate twist execution (s multiple of the IK period), joint integration, physics step.
 
-Per-stage wall times (render, emulate, snn, decode, control, physics, collision) are summed
-with ``time.perf_counter``; they never influence the trajectory, which is bit-identical for the
-same scenario, parameters and seed (``simulation.md`` §6).
+The loop is an explicit stepper (:mod:`nrtool.sim.stepper`: a frozen loop state, one
+``ClosedLoop.step(state, s)`` per physics step) with a recorder (:mod:`nrtool.sim.recorder`)
+and a :class:`~nrtool.core.timing.Stopwatch` as separate collaborators; :func:`run_trial` builds
+the simulation (:func:`build_plant`) and drives them. Per-stage wall times (render, emulate,
+snn, decode, control, physics, collision) never influence the trajectory, which is
+bit-identical for the same scenario, parameters and seed (``simulation.md`` §6).
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
-from numpy.typing import NDArray
 from pydantic import Field
 
 from nrtool.core.config import StageConfig
 from nrtool.core.frames import FrameStream
 from nrtool.core.seeding import stage_rng
+from nrtool.core.timing import Stopwatch
 from nrtool.core.trajectory import Trajectory
-from nrtool.errors import ConfigError, SimError
+from nrtool.errors import SimError
 from nrtool.plan.motion import MotionConfig, MotionLoop
-from nrtool.plan.protocols import Feedback, FeedbackResult, ZeroFeedback
+from nrtool.plan.protocols import Feedback, FramePolicy, ZeroFeedback
 from nrtool.plan.safety import Variant
 from nrtool.sim._pybullet import pb
 from nrtool.sim.assets import AssetCache
-from nrtool.sim.camera import CameraConfig, WristCamera, frames_to_stream, start_renderer
-from nrtool.sim.collisions import OverlapCounter, pair_overlaps
+from nrtool.sim.camera import CameraConfig, WristCamera, start_renderer
 from nrtool.sim.raster import raster_scene
+from nrtool.sim.recorder import TrialRecorder
 from nrtool.sim.robot import EE_COLLISION_LINKS, ArmConfig, Gen3, write_gen3_urdf
 from nrtool.sim.scenes import SceneBuilder, SceneSpec
+from nrtool.sim.stepper import (
+    STAGES,
+    ClosedLoop,
+    LoopClock,
+    LoopState,
+    SimPlant,
+    StepParams,
+    whole_steps,
+)
 from nrtool.sim.world import World
 
 __all__ = [
-    "STAGES",
+    "TOOL_ROTATION",
     "LoopConfig",
     "TrialResult",
     "TrialSpec",
+    "build_plant",
+    "loop_clock",
     "run_trial",
 ]
 
 Vec3 = tuple[float, float, float]
-STAGES = ("render", "emulate", "snn", "decode", "control", "physics", "collision")
 # tool orientation holding the camera horizontal and looking along world +x:
 # tool z (approach) = +x, tool y (camera up) = +z, tool x = +y
 TOOL_ROTATION = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
@@ -113,7 +127,7 @@ class TrialResult:
 
     Attributes:
         trajectory: per-tick record.
-        timings_s: summed wall time per stage (:data:`STAGES`) [s].
+        timings_s: summed wall time per stage (:data:`nrtool.sim.stepper.STAGES`, in order) [s].
         calls: number of calls per stage.
         frames: rendered frames when ``record_frames`` (else None).
         n_collision_onsets: rising edges counted during the run.
@@ -130,37 +144,67 @@ class TrialResult:
     feedback_info: list[dict[str, float]] = field(default_factory=list)
 
 
-def _steps(period_s: float, physics_hz: float, what: str) -> int:
-    n = period_s * physics_hz
-    k = round(n)
-    if k < 1 or abs(n - k) > 1e-6:
-        msg = (
-            f"{what} ({period_s:g} s) must be a whole number of physics steps at {physics_hz:g} Hz"
-        )
-        raise ConfigError(msg)
-    return k
+def loop_clock(cfg: LoopConfig) -> LoopClock:
+    """The rates of ``cfg`` in physics steps.
 
-
-@dataclass(slots=True)
-class _Clock:
-    physics_hz: float
-    ctrl: int
-    ik: int
-    cam: int
-    snn: int
-    latency: int
-
-
-def _clock(cfg: LoopConfig) -> _Clock:
+    Raises:
+        ConfigError: a period that is not a whole number of physics steps.
+    """
     hz = cfg.physics_hz
-    return _Clock(
+    return LoopClock(
         hz,
-        _steps(1.0 / cfg.motion.f_ctrl, hz, "motion.f_ctrl period"),
-        _steps(1.0 / cfg.arm.ik_hz, hz, "arm.ik_hz period"),
-        _steps(1.0 / cfg.camera.rate_hz, hz, "camera.rate_hz period"),
-        _steps(cfg.snn_period_s, hz, "snn_period_s"),
-        _steps(cfg.latency_s, hz, "latency_s") if cfg.latency_s > 0 else 0,
+        whole_steps(1.0 / cfg.motion.f_ctrl, hz, "motion.f_ctrl period"),
+        whole_steps(1.0 / cfg.arm.ik_hz, hz, "arm.ik_hz period"),
+        whole_steps(1.0 / cfg.camera.rate_hz, hz, "camera.rate_hz period"),
+        whole_steps(cfg.snn_period_s, hz, "snn_period_s"),
+        whole_steps(cfg.latency_s, hz, "latency_s") if cfg.latency_s > 0 else 0,
     )
+
+
+def build_plant(
+    world: World, spec: TrialSpec, cfg: LoopConfig, seed: int, assets: AssetCache
+) -> SimPlant:
+    """Load the arm and the scene into ``world``, place the arm at the start, set up the camera.
+
+    Raises:
+        SimError: the start pose is unreachable or pybullet fails.
+    """
+    cid = world.cid
+    renderer = start_renderer(cid, cfg.camera.renderer)  # before any body (EGL)
+    arm = Gen3(cid, write_gen3_urdf(assets.root), cfg.arm, base_position=spec.scene.robot_base)
+    builder = SceneBuilder(cid, assets)
+    scene = builder.build(spec.scene)
+    arm.solve_ik(np.asarray(spec.start, dtype=np.float64), TOOL_ROTATION)
+    raster = (
+        raster_scene(cid, builder.body_textures, skip_bodies=(arm.body,))
+        if renderer == "raster"
+        else None
+    )
+    camera = WristCamera(
+        cid, cfg.camera, scene.lighting, stage_rng(seed, "camera"), renderer, raster
+    )
+    motion_cfg = cfg.motion.model_copy(
+        update={"workspace_lo": spec.workspace_lo, "workspace_hi": spec.workspace_hi}
+    )
+    motion = MotionLoop(motion_cfg, arm.tool_pose()[0], spec.goal, variant=spec.variant)
+    pairs = tuple(f"{ln}|{on}" for _, ln in EE_COLLISION_LINKS for on in scene.obstacle_names)
+    obstacles = tuple(spec.scene.obstacles)
+    return SimPlant(world, arm, camera, motion, tuple(scene.obstacle_ids), obstacles, pairs)
+
+
+def _step_params(
+    spec: TrialSpec, cfg: LoopConfig, clock: LoopClock, policy: FramePolicy, seed: int
+) -> StepParams:
+    # record_frames keeps what is rendered; only a baseline (which renders nothing) renders
+    # every tick for it, so that recording never changes what a feedback sees
+    render_all = (
+        cfg.render_baseline or cfg.render_all_ticks or (cfg.record_frames and policy == "none")
+    )
+    motion_end_s = max((ob.motion_end_s for ob in spec.scene.obstacles), default=0.0)
+    return StepParams(
+        clock, cfg.schedule, policy, render_all, cfg.record_frames, seed,
+        cfg.collision_tolerance, spec.wait_for_obstacle, motion_end_s,
+    )  # fmt: skip
 
 
 def run_trial(
@@ -170,6 +214,7 @@ def run_trial(
     *,
     seed: int = 0,
     asset_dir: Path | None = None,
+    on_progress: Callable[[float, float], None] | None = None,
 ) -> TrialResult:
     """Run one closed-loop trial in a fresh DIRECT world.
 
@@ -181,6 +226,8 @@ def run_trial(
             ``stage_rng(seed, "camera", j)``, so rendering more or fewer ticks (recordings,
             ``render_all_ticks``) never changes the frames the feedback sees.
         asset_dir: asset cache root (default ``$NRTOOL_CACHE_DIR`` or ``~/.cache/nrtool``).
+        on_progress: called with (simulated seconds so far, the timeout in s) every 0.1 s of
+            simulated time and once at the end (a progress bar; it cannot change the trial).
 
     Returns:
         The trajectory, per-stage timings and (optionally) the rendered frames.
@@ -192,215 +239,56 @@ def run_trial(
     wall0 = time.perf_counter()
     cfg = config or LoopConfig()
     fb: Feedback = feedback or ZeroFeedback()
-    clk = _clock(cfg)
-    assets = AssetCache(asset_dir)
-    timings = dict.fromkeys(STAGES, 0.0)
-    calls = dict.fromkeys(STAGES, 0)
+    clock = loop_clock(cfg)
+    stopwatch = Stopwatch(dict.fromkeys(STAGES, 0.0))
     with World(physics_hz=cfg.physics_hz) as world:
-        cid = world.cid
-        renderer = start_renderer(cid, cfg.camera.renderer)  # before any body (EGL)
-        urdf = write_gen3_urdf(assets.root)
-        arm = Gen3(cid, urdf, cfg.arm, base_position=spec.scene.robot_base)
-        builder = SceneBuilder(cid, assets)
-        scene = builder.build(spec.scene)
-        start = np.asarray(spec.start, dtype=np.float64)
-        arm.solve_ik(start, TOOL_ROTATION)
-        raster = (
-            raster_scene(cid, builder.body_textures, skip_bodies=(arm.body,))
-            if renderer == "raster"
-            else None
-        )
-        camera = WristCamera(
-            cid, cfg.camera, scene.lighting, stage_rng(seed, "camera"), renderer, raster
-        )
-        motion_cfg = cfg.motion.model_copy(
-            update={"workspace_lo": spec.workspace_lo, "workspace_hi": spec.workspace_hi}
-        )
-        loop = MotionLoop(motion_cfg, arm.tool_pose()[0], spec.goal, variant=spec.variant)
-        obstacles = list(zip(scene.obstacle_ids, spec.scene.obstacles, strict=True))
-        pair_names = tuple(
-            f"{ln}|{on}" for _, ln in EE_COLLISION_LINKS for on in scene.obstacle_names
-        )
-        counter = OverlapCounter(len(pair_names))
-        motion_end_s = max((ob.motion_end_s for _, ob in obstacles), default=0.0)
+        plant = build_plant(world, spec, cfg, seed, AssetCache(asset_dir))
         fb.reset()
-        policy = fb.frame_policy
-        # record_frames keeps what is rendered; only a baseline (which renders nothing) renders
-        # every tick for it, so that recording never changes what a feedback sees
-        render_all = (
-            cfg.render_baseline or cfg.render_all_ticks or (cfg.record_frames and policy == "none")
-        )
-        rows: dict[str, list[NDArray[np.float64]]] = {
-            k: [] for k in ("y", "y_target", "v_cmd", "phi", "phi_decoded", "q", "obstacle")
-        }
-        t_rows: list[float] = []
-        active_rows: list[bool] = []
-        overlap_rows: list[NDArray[np.bool_]] = []
-        pending: list[tuple[int, FeedbackResult]] = []  # (step when usable, result)
-        phi_now = np.zeros(3)
-        buffer: list[NDArray[np.uint8]] = []
-        buffer_t: list[int] = []
-        kept: list[NDArray[np.uint8]] = []
-        kept_t: list[int] = []
-        info_rows: list[dict[str, float]] = []
-        v_cmd = np.zeros(3)
-        reason = "timeout"
-        max_steps = math.ceil((motion_cfg.timeout_s + 1.0) * clk.physics_hz)
-        dt_phys = 1.0 / clk.physics_hz
-        dt_ik = clk.ik / clk.physics_hz
-        dt_ctrl = clk.ctrl / clk.physics_hz
-
-        def perceive(
-            step: int, frames: list[NDArray[np.uint8]], ts: list[int], usable: int
-        ) -> None:
-            res = fb(frames_to_stream(frames, ts))
-            for k2 in ("emulate", "snn", "decode"):
-                if k2 in res.timings_s:
-                    timings[k2] += float(res.timings_s[k2])
-                    calls[k2] += 1
-            # per-call stage times [s] next to the counts: the compute-time table's spread and
-            # its split by input (no-stimulus presentations) need them call by call
-            per_call = {f"{k2}_s": float(v) for k2, v in res.timings_s.items()}
-            info_rows.append({"t_s": step / clk.physics_hz, **dict(res.info), **per_call})
-            pending.append((usable, res))
-
-        for s in range(max_steps):
-            t = s / clk.physics_hz
-            # 1. scripted obstacles
-            t0 = time.perf_counter()
-            for body, ob in obstacles:
-                if ob.motion is not None:
-                    pos = ob.position_at(t)
-                    quat = pb.getQuaternionFromEuler([0, 0, math.radians(ob.yaw_deg)])
-                    pb.resetBasePositionAndOrientation(
-                        body, pos.tolist(), quat, physicsClientId=cid
-                    )
-            timings["physics"] += time.perf_counter() - t0
-            # 2.–3. camera and perception
-            if s % clk.cam == 0:
-                j = s // clk.cam
-                # frames the perception will consume: every tick (stateful emulator or
-                # synchronous schedule), else the newest frame of an SNN start and its
-                # predecessor (frame pairs of a differencing emulator)
-                use = policy != "none" and (
-                    policy == "all"
-                    or cfg.schedule == "synchronous"
-                    or _used_by_snn(j, clk)
-                    or _used_by_snn(j + 1, clk)
-                )
-                need = render_all or use
-                if need:
-                    t0 = time.perf_counter()
-                    p, r = arm.tool_pose()
-                    frame = camera.render(p, r, stage_rng(seed, "camera", j))
-                    timings["render"] += time.perf_counter() - t0
-                    calls["render"] += 1
-                    t_us = round(t * 1e6)
-                    if cfg.record_frames:
-                        kept.append(frame)
-                        kept_t.append(t_us)
-                    if use:
-                        buffer.append(frame)
-                        buffer_t.append(t_us)
-                    if policy != "none" and cfg.schedule == "synchronous":
-                        perceive(s, buffer, buffer_t, s)
-                        buffer, buffer_t = [], []
-            if policy != "none" and cfg.schedule == "realtime" and s % clk.snn == 0:
-                j_src = s // clk.cam
-                if buffer:
-                    perceive(s, buffer, buffer_t, j_src * clk.cam + clk.latency)
-                    buffer, buffer_t = [], []
-            # newest usable φ
-            while pending and pending[0][0] <= s:
-                phi_now = np.asarray(pending.pop(0)[1].phi, dtype=np.float64)
-            # 4. control tick
-            if s % clk.ctrl == 0:
-                t0 = time.perf_counter()
-                flags = pair_overlaps(
-                    cid, arm.body, EE_COLLISION_LINKS, scene.obstacle_ids, cfg.collision_tolerance
-                )
-                counter.update(flags, dt_ctrl)
-                timings["collision"] += time.perf_counter() - t0
-                calls["collision"] += 1
-                t0 = time.perf_counter()
-                y, _ = arm.tool_pose()
-                ydot = arm.tool_velocity()
-                out = loop.tick(
-                    t, y, phi_now, ydot=ydot,
-                    obstacle_done=(not spec.wait_for_obstacle) or t >= motion_end_s - 1e-9,
-                )  # fmt: skip
-                v_cmd = out.v_cmd
-                timings["control"] += time.perf_counter() - t0
-                calls["control"] += 1
-                t_rows.append(t)
-                rows["y"].append(y)
-                rows["y_target"].append(out.y_target)
-                rows["v_cmd"].append(out.v_cmd)
-                rows["phi"].append(out.phi)
-                rows["phi_decoded"].append(phi_now.copy())
-                rows["q"].append(arm.q.copy())
-                rows["obstacle"].append(
-                    obstacles[0][1].position_at(t) if obstacles else np.full(3, np.nan)
-                )
-                active_rows.append(out.safety_active)
-                overlap_rows.append(flags)
-                if out.done:
-                    reason = out.reason
-                    break
-            # 5. twist execution and physics
-            t0 = time.perf_counter()
-            if s % clk.ik == 0:
-                arm.command(v_cmd, dt_ik)
-                timings["control"] += time.perf_counter() - t0
-                t0 = time.perf_counter()
-            arm.apply(dt_phys)
-            world.step()
-            timings["physics"] += time.perf_counter() - t0
-            calls["physics"] += 1
+        params = _step_params(spec, cfg, clock, fb.frame_policy, seed)
+        stepper = ClosedLoop(plant, fb, params, stopwatch)
+        recorder = TrialRecorder(plant.pair_names, clock.ctrl / clock.physics_hz)
+        state = LoopState.initial()
+        timeout_s = cfg.motion.timeout_s
+        every = max(1, round(0.1 * clock.physics_hz))  # progress every 0.1 s simulated
+        for s in range(clock.max_steps(timeout_s)):
+            state, out = stepper.step(state, s)
+            recorder.record(out)
+            if on_progress is not None and s % every == 0:
+                on_progress(s / clock.physics_hz, timeout_s)
+            if state.done:
+                break
         else:  # pragma: no cover - the motion loop's timeout always fires first
             msg = f"trial {spec.name!r} ran past its timeout without terminating"
             raise SimError(msg)
-    n = len(t_rows)
-    traj = Trajectory(
-        t=np.asarray(t_rows),
-        y=np.asarray(rows["y"]),
-        y_target=np.asarray(rows["y_target"]),
-        v_cmd=np.asarray(rows["v_cmd"]),
-        phi=np.asarray(rows["phi"]),
-        phi_decoded=np.asarray(rows["phi_decoded"]),
-        safety_active=np.asarray(active_rows, dtype=bool),
-        overlap=np.asarray(overlap_rows, dtype=bool).reshape(n, len(pair_names)),
-        q=np.asarray(rows["q"]),
-        obstacle=np.asarray(rows["obstacle"]),
-        start=loop.start,
+        if on_progress is not None:
+            on_progress(timeout_s, timeout_s)
+    traj = recorder.trajectory(
+        start=plant.motion.start,
         goal=np.asarray(spec.goal, dtype=np.float64),
-        reason=reason,
-        pair_names=pair_names,
-        meta={
-            "trial": spec.name,
-            "task": spec.task,
-            "seed": seed,
-            "schedule": cfg.schedule,
-            "control": cfg.arm.control,
-            "drive": cfg.arm.drive,
-            "renderer": camera.renderer,
-            "resolution": f"{cfg.camera.width}x{cfg.camera.height}",
-            "shadow": cfg.camera.shadow,
-            "physics_hz": cfg.physics_hz,
-            "f_ctrl": cfg.motion.f_ctrl,
-            "pybullet_api": int(pb.getAPIVersion()),
-        },
+        reason=state.reason,
+        meta=_meta(spec, cfg, seed, plant.camera.renderer),
     )
-    frames = frames_to_stream(kept, kept_t) if cfg.record_frames else None
+    frames = recorder.frame_stream() if cfg.record_frames else None
+    wall_s = time.perf_counter() - wall0
     return TrialResult(
-        traj, timings, calls, frames, counter.onsets, time.perf_counter() - wall0, info_rows
-    )
+        traj, stopwatch.seconds, recorder.calls, frames, recorder.overlaps.onsets, wall_s,
+        recorder.info,
+    )  # fmt: skip
 
 
-def _used_by_snn(j: int, clk: _Clock) -> bool:
-    """Whether camera tick ``j`` is the newest frame at some SNN start (realtime schedule)."""
-    # SNN iteration k starts at step k·snn and takes tick floor(k·snn / cam).
-    s_lo = j * clk.cam
-    s_hi = s_lo + clk.cam  # tick j is the newest for starts in [s_lo, s_hi)
-    k = -(-s_lo // clk.snn)  # first start ≥ s_lo
-    return k * clk.snn < s_hi
+def _meta(spec: TrialSpec, cfg: LoopConfig, seed: int, renderer: str) -> dict[str, Any]:
+    """The trajectory's metadata (what the trial ran with)."""
+    return {
+        "trial": spec.name,
+        "task": spec.task,
+        "seed": seed,
+        "schedule": cfg.schedule,
+        "control": cfg.arm.control,
+        "drive": cfg.arm.drive,
+        "renderer": renderer,
+        "resolution": f"{cfg.camera.width}x{cfg.camera.height}",
+        "shadow": cfg.camera.shadow,
+        "physics_hz": cfg.physics_hz,
+        "f_ctrl": cfg.motion.f_ctrl,
+        "pybullet_api": int(pb.getAPIVersion()),
+    }

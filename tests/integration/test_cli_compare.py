@@ -111,33 +111,47 @@ def test_same_seed_same_summary(
 
 
 @pytest.mark.parametrize(
-    ("args", "message"),
+    ("args", "message", "want"),
     [
-        (["--methods", "m1,m9"], "m9"),
-        (["--calibrate", "rate"], "--target-rate"),
-        (["--calibrate", "quick"], "--calibrate"),
-        (["--set", "theta=3"], "METHOD.KEY"),
-        (["--set", "m2.theta=3", "--methods", "m1"], "m2"),
-        (["--set", "m1.thetta=3", "--methods", "m1"], "thetta"),
-        (["--start", "1", "--stop", "0.5"], "--stop"),
-        (["--reference", "missing.h5"], "missing.h5"),
+        (["--methods", "m1,m9"], "--methods m9: unknown emulation method", 2),
+        (["--calibrate", "rate"], "--target-rate", 1),
+        (["--set", "theta=3"], "METHOD.KEY", 1),
+        (["--set", "m2.theta=3", "--methods", "m1"], "m2", 1),
+        (["--set", "m1.thetta=3", "--methods", "m1"], "thetta", 1),
+        (["--start", "1", "--stop", "0.5"], "--stop 0.5: expected a time after --start 1 s", 2),
+        (["--reference", "missing.h5"], "missing.h5", 1),
     ],
 )
-def test_bad_options_exit_1_one_line(
+def test_bad_options_one_line(
     clip: tuple[Path, Path],
     tmp_path: Path,
     capsys: pytest.CaptureFixture[str],
     args: list[str],
     message: str,
+    want: int,
 ) -> None:
     video, _ = clip
     out = tmp_path / "x"
     code, _, err = run(["compare-methods", str(video), "-o", str(out), *args], capsys)
-    assert code == 1, err
+    assert code == want, err
     assert message in err
     assert err.startswith("error:")
     assert len(err.strip().splitlines()) == 1
     assert not (out / "summary.json").exists()
+
+
+def test_bad_calibrate_is_clicks_usage_error(
+    clip: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    video, _ = clip
+    code, _, err = run(
+        ["compare-methods", str(video), "-o", str(tmp_path / "x"), "--calibrate", "quick"], capsys
+    )
+    assert code == 2
+    assert "'quick' is not one of 'none', 'rate', 'active'" in err
+    assert not (tmp_path / "x").exists()
+    _, out, _ = run(["compare-methods", "--help"], capsys)
+    assert "--calibrate <none|rate|active>" in out
 
 
 @pytest.mark.parametrize(

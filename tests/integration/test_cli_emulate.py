@@ -210,12 +210,27 @@ def test_unknown_method_lists_methods_and_closest(
     code, _, err = run(
         ["emulate", str(clip), "-o", str(tmp_path / "x.h5"), "--method", "M11"], capsys
     )
-    assert code == 1
-    assert "unknown emulation method 'm11'" in err
+    assert code == 2  # a usage error, raised while the options are parsed
+    assert err.startswith("error: --method M11: unknown emulation method; expected one of ")
     assert "dvs, m0, m1, m2, m3, m4, m5" in err
-    assert "Did you mean 'm1'" in err
+    assert "did you mean m1" in err
     assert len(err.strip().splitlines()) == 1
     assert not (tmp_path / "x.h5").exists()
+
+
+def test_bad_choice_is_clicks_usage_error(
+    clip: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, out, err = run(
+        ["emulate", str(clip), "-o", str(tmp_path / "x.h5"), "--resize", "cubic"], capsys
+    )
+    assert code == 2
+    assert "Usage: nrtool emulate" in err
+    assert "'cubic' is not one of 'max', 'nearest', 'linear_label'" in err
+    assert out == ""
+    assert not (tmp_path / "x.h5").exists()
+    code, out, _ = run(["emulate", "--help"], capsys)
+    assert "--resize <max|nearest|linear_label>" in out
 
 
 @pytest.mark.parametrize(
@@ -225,11 +240,10 @@ def test_unknown_method_lists_methods_and_closest(
         (["--size", "160by120"], "--size", 2),  # values checked at the edge: usage errors
         (["--set", "thetta=3"], "thetta", 1),
         (["--erosion", "-1"], "--erosion", 2),
-        (["--start", "2", "--stop", "1"], "--stop", 1),
-        (["--resize", "cubic"], "--resize", 1),
+        (["--start", "2", "--stop", "1"], "--stop 1: expected a time after --start 2 s", 2),
     ],
 )
-def test_bad_options_exit_1_one_line(
+def test_bad_options_exit_1_or_2_one_line(
     clip: Path,
     tmp_path: Path,
     capsys: pytest.CaptureFixture[str],

@@ -130,8 +130,8 @@ def test_convert_errors(tmp_path, sample, cli):
     code, _, err = cli(
         "convert", str(path), "-o", str(tmp_path / "z.h5"), "--start", "2", "--stop", "1"
     )
-    assert code == 1
-    assert "--stop" in err
+    assert code == 2  # a usage error, found before the input is opened
+    assert err.startswith("error: --stop 1: expected a time after --start 2 s")
     code, _, _ = cli("convert", str(path))
     assert code == 2
     assert not (tmp_path / "x.h5").exists()

@@ -8,7 +8,9 @@ one is complete. Special inputs (FIFOs) are refused instead of blocking; warning
 from __future__ import annotations
 
 import hashlib
+import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -296,12 +298,12 @@ def test_warnings_are_one_line_naming_the_file(tmp_path: Path) -> None:
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1, res.stderr
     assert lines[0].startswith(f"warning: {src}: truncated")
-    assert "aedat.py" not in res.stderr
+    assert not re.search(r"\.py:\d+:", res.stderr), res.stderr
     assert "ReaderWarning" not in res.stderr
     # --debug keeps Python's full form (file:line, category and the source line).
     res = run("--debug")
     assert res.returncode == 0
-    assert "aedat.py:" in res.stderr
+    assert re.search(r"aedat\S*\.py:\d+: ReaderWarning", res.stderr), res.stderr
     assert "ReaderWarning" in res.stderr
 
 
@@ -323,7 +325,12 @@ def test_report_on_a_malformed_metrics_file_is_one_line(
 ) -> None:
     run = tmp_path / "runs" / "r1"
     run.mkdir(parents=True)
-    (run / "manifest.json").write_text('{"kind": "trials"}')
+    manifest = {
+        "format": "nrtool-run-manifest", "scope": "run", "recipe_name": "r",
+        "recipe_hash": "1" * 16, "run_id": "r1", "kind": "trials", "seeds": {"seed": 0},
+        "params": {"axes": {}, "options": {}, "values": {}},
+    }  # fmt: skip
+    (run / "manifest.json").write_text(json.dumps(manifest))  # valid: the metrics are not
     (run / "metrics.json").write_text(text)
     argv = ["report", command, str(tmp_path / "runs"), "-o", str(tmp_path / "out")]
     res = subprocess.run(

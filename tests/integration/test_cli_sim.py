@@ -24,6 +24,7 @@ def test_scenarios_table(cli):
 
 
 @pytest.mark.sim
+@pytest.mark.slow  # runs a pybullet closed-loop trial
 def test_replay_trial_writes_artefacts(tmp_path, monkeypatch, cli):
     monkeypatch.setenv("NRTOOL_CACHE_DIR", str(tmp_path / "cache"))
     out_dir = tmp_path / "trial"
@@ -39,7 +40,7 @@ def test_replay_trial_writes_artefacts(tmp_path, monkeypatch, cli):
     assert doc["seed"] == 2
     assert set(doc["compute_times"]) >= {"render", "emulate", "snn", "decode", "control", "physics"}
     assert (out_dir / "trajectory.png").stat().st_size > 1000
-    from nrtool.experiments.trial import read_trajectory_h5
+    from nrtool.io.trajectory_h5 import read_trajectory_h5
 
     traj = read_trajectory_h5(out_dir / "trajectory.h5")
     assert traj.digest() == doc["trajectory_sha256"]
@@ -48,17 +49,29 @@ def test_replay_trial_writes_artefacts(tmp_path, monkeypatch, cli):
 
 
 def test_replay_trial_errors(tmp_path, cli):
+    # usage errors (exit 2, one line): a bad option value, a missing or conflicting option
     code, _, err = cli(["replay-trial", "--scenario", "99", "-o", str(tmp_path)])
-    assert code == 1
-    assert "unknown scenario" in err
+    assert code == 2
+    assert err.startswith("error: --scenario '99': unknown scenario")
     code, _, err = cli(
         ["replay-trial", "--scenario", "12", "-o", str(tmp_path), "--feedback", "snnx"]
     )
-    assert code == 1
-    assert "feedback mode 'snnx'" in err
+    assert code == 2
+    assert err.startswith("error: --feedback snnx: unknown feedback mode; expected one of ")
+    assert "did you mean snn" in err
+    code, _, err = cli(["replay-trial", "--scenario", "12", "-o", str(tmp_path), "--method", "m7"])
+    assert code == 2
+    assert err.startswith("error: --method m7: unknown emulation method")
     code, _, err = cli(["replay-trial", "-o", str(tmp_path / "x"), "--feedback", "snn"])
-    assert code == 1
+    assert code == 2
     assert "--scenario is required" in err
+    code, _, err = cli(
+        ["replay-trial", "--scenario", "12", "-o", str(tmp_path / "x"), "--ee-topic", "/ee"]
+    )
+    assert code == 2
+    assert "need --from-recording" in err
+    assert not (tmp_path / "x").exists()
+    # config errors stay exit 1
     code, _, err = cli(
         ["replay-trial", "--scenario", "12", "-o", str(tmp_path), "--set", "emulate.thetaa=3"],
     )
@@ -80,6 +93,7 @@ def test_replay_trial_errors(tmp_path, cli):
 
 
 @pytest.mark.sim
+@pytest.mark.slow  # runs a pybullet closed-loop trial
 def test_replay_trial_snn_recording_and_from_recording(tmp_path, monkeypatch, cli):
     monkeypatch.setenv("NRTOOL_CACHE_DIR", str(tmp_path / "cache"))
     out_dir = tmp_path / "snn"
@@ -138,3 +152,26 @@ def test_import_cli_does_not_import_pybullet():
         [sys.executable, "-c", code], capture_output=True, text=True, check=True
     ).stdout.strip()
     assert out == ""
+
+
+@pytest.mark.slow  # runs a pybullet closed-loop trial
+def test_replay_trial_progress_bar_on_a_terminal_only(tmp_path):
+    # FORCE_COLOR/TTY_INTERACTIVE make rich treat the captured stderr as a terminal
+    import os
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[2]
+    src = str(repo / "datasets" / "synthetic" / "trial_s1_snn" / "trajectory.h5")
+    env = dict(os.environ, FORCE_COLOR="1", TTY_INTERACTIVE="1")
+    runs = {}
+    for name, extra, e in (("tty", [], env), ("quiet", ["-q"], env), ("pipe", [], None)):
+        runs[name] = subprocess.run(
+            [sys.executable, "-m", "nrtool", "replay-trial", "--from-recording", src,
+             "-o", str(tmp_path / name), "--no-plot", *extra],
+            capture_output=True, text=True, timeout=120, env=e, check=False,
+        )  # fmt: skip
+        assert runs[name].returncode == 0, runs[name].stderr
+    assert "replay trajectory.h5" in runs["tty"].stderr  # the bar's description
+    assert "\x1b[?25l" in runs["tty"].stderr  # rich's live display (cursor hidden)
+    assert runs["quiet"].stderr == ""
+    assert runs["pipe"].stderr == ""

@@ -101,24 +101,30 @@ def test_plots_are_written(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(
-    ("args", "message"),
+    ("args", "message", "want"),
     [
-        (["--set", "snn.w_c=-3"], "snn.w_c"),
-        (["--set", "snn.nope=1"], "unknown key"),
-        (["--decoder", "fsst"], "fst"),
-        (["--window", "33 parsecs"], "--window"),
-        (["--frames", "--window", "10ms"], "exclude"),
-        (["--device", "cuda", "--set", "snn.backend=numba"], "CPU only"),
+        (["--set", "snn.w_c=-3"], "snn.w_c", 1),
+        (["--set", "snn.nope=1"], "unknown key", 1),
+        (["--device", "cuda", "--set", "snn.backend=numba"], "CPU only", 1),
+        (["--device", "cuda", "--backend", "numba"], "CPU only", 1),
+        # usage errors (exit 2): found while the options are parsed
+        (["--decoder", "fsst"], "--decoder fsst: unknown decoder; expected one of ", 2),
+        (["--backend", "nump"], "--backend nump: unknown snn backend; expected one of auto, ", 2),
+        (["--device", "gpu"], "--device gpu: expected cpu, cuda or cuda:N", 2),
+        (["--window", "33 parsecs"], "--window '33 parsecs': expected a duration", 2),
+        (["--frames", "--window", "10ms"], "--frames and --window exclude each other", 2),
     ],
 )
-def test_bad_options_exit_1(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], message: str
+def test_bad_options_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], message: str, want: int
 ) -> None:
     src = _emulated(tmp_path / "emu.h5", n=1)
     with pytest.raises(SystemExit) as exc:
         main(["snn", str(src), "-o", str(tmp_path / "o.h5"), *args])
-    assert exc.value.code == 1
-    assert message in capsys.readouterr().err
+    assert exc.value.code == want
+    err = capsys.readouterr().err
+    assert message in err
+    assert len(err.strip().splitlines()) == 1
     assert not (tmp_path / "o.h5").exists()
 
 

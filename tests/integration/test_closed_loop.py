@@ -16,7 +16,8 @@ from nrtool.experiments.replay import replay_recording
 from nrtool.experiments.scenarios import get_scenario
 from nrtool.experiments.trial import FEEDBACKS, build_trial, run_setup
 from nrtool.metrics import trial_metrics
-from nrtool.sim.loop import run_trial
+from nrtool.sim.loop import TrialSpec, run_trial
+from nrtool.sim.scenes import ObstacleMotionSpec, ObstacleSpec, SceneSpec
 
 pytestmark = pytest.mark.sim
 
@@ -30,12 +31,14 @@ def _trial(sid, feedback, seed=0, params="tuned_task1_v3", overrides=()):
 
 
 @pytest.mark.parametrize("sid", ["12", "17", "22", "27"])  # one testing scenario per task
+@pytest.mark.slow  # runs a pybullet closed-loop trial
 def test_the_baseline_collides_on_every_task(sid):
     _, m = _trial(sid, "none")
     assert m["N_collisions"] >= 1
     assert m["S"] == 0
 
 
+@pytest.mark.slow  # runs a pybullet closed-loop trial
 def test_snn_feedback_pushes_away_from_the_obstacle_and_collides_less():
     # scenario 12 under tuned_task1_v3: 20/20 seeds succeed in the fidelity run (NOTE.md)
     base, mb = _trial("12", "none")
@@ -63,13 +66,13 @@ def test_the_bundled_trial_replays_to_its_metrics(tmp_path):
     # The bundled metrics were computed on another machine: floats agree to rounding, not bit
     # for bit (a different CPU or libm moves the last digit); integers and strings exactly.
     # the bundled file predates the perception means; the replay adds them from /perception
-    assert set(rep["metrics"]) - set(doc["metrics"]) == {
+    assert set(rep.metrics) - set(doc["metrics"]) == {
         "input_pixels_mean",
         "obstacle_points_mean",
     }
-    assert rep["metrics"]["input_pixels_mean"] > 0
+    assert rep.metrics["input_pixels_mean"] > 0
     for key, want in doc["metrics"].items():
-        got = rep["metrics"][key]
+        got = rep.metrics[key]
         if isinstance(want, float):
             assert got == pytest.approx(want, rel=1e-9, abs=1e-12), key
         else:
@@ -111,13 +114,11 @@ def test_snn_feedback_avoids_in_most_trials_where_the_baseline_never_does():
     ],
     ids=["left", "right", "up", "down"],
 )
+@pytest.mark.slow  # runs a pybullet closed-loop trial
 def test_phi_points_away_from_an_approaching_obstacle_end_to_end(offset, axis, sign):
     # The whole chain in the sim mount: render → M1 → SNN → FST → PF → T_cam→ee → DMP → arm.
     # A white box approaches the (otherwise holding) EE along −x, offset from the camera axis;
     # the decoded φ and the EE's displacement must point away from it (algorithms.md §8.3 #3).
-    from nrtool.sim.loop import TrialSpec
-    from nrtool.sim.scenes import ObstacleMotionSpec, ObstacleSpec, SceneSpec
-
     res = resolve_params("tuned_task1", ("motion.timeout_s=2.0",))
     start = (0.0, 0.0, 0.40)
     dy, dz = offset
@@ -156,6 +157,7 @@ def background_check(sid, params, t_max_s):
     return out
 
 
+@pytest.mark.slow  # runs a pybullet closed-loop trial
 def test_tuned_task1_v3_removes_the_store_background_but_not_the_obstacle():
     # The mechanism behind tuned_task1_v3 (NOTE.md round 4): s_BE = 2 at 320×240 erodes the far
     # shelves' sub-2-px ego-motion edges, so without the obstacle the SNN gets no input, while
@@ -179,6 +181,7 @@ def test_task3_layout_leaves_room_to_descend_behind_the_occluder():
     assert m["l_Y"] > 1.2 * mb["l_Y"]
 
 
+@pytest.mark.slow  # runs a pybullet closed-loop trial
 def test_the_task2_obstacle_is_seen_before_it_reaches_the_path():
     # Round 4 of NOTE.md: with the straight (0°) crossing the obstacle entered the camera's view
     # only inside the 0.1 m near plane, so the SNN got no input at all; on the 45° diagonal it

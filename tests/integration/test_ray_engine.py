@@ -4,7 +4,7 @@ The cluster is started once for the module with ``ray start --head --block`` on 
 2 CPUs, in its own session (process group), with its own authentication token, ports and
 temporary directory, and stopped by terminating that ``ray start`` (then its process group):
 ``ray stop`` would stop every Ray cluster of this machine. Its workers' ``TMPDIR`` is a folder
-of the test, so the scratch directories of :func:`nrtool.experiments.runner.execute_run_remote`
+of the test, so the scratch directories of :func:`nrtool.experiments.remote.execute_run_remote`
 can be watched (and must be gone at the end).
 
 Driver runs are ``python -m nrtool`` subprocesses: the CLI's own output is checked for Ray's log
@@ -35,17 +35,13 @@ from typing import Any
 import numpy as np
 import pytest
 
+from nrtool.core.documents import METRICS
 from nrtool.errors import WriterError
-from nrtool.experiments import parallel
+from nrtool.experiments import parallel, remote
 from nrtool.experiments.recipe import load_recipe
-from nrtool.experiments.runner import (
-    METRICS,
-    SCRATCH,
-    RemoteRun,
-    RunOutcome,
-    commit_remote_run,
-    run_recipe,
-)
+from nrtool.experiments.remote import SCRATCH, RemoteRun, commit_remote_run
+from nrtool.experiments.run_task import RunOutcome
+from nrtool.experiments.runner import run_recipe
 
 REPO = Path(__file__).resolve().parents[2]
 CLIP = REPO / "datasets" / "synthetic" / "looming_box.mp4"
@@ -391,8 +387,6 @@ def test_without_the_extra_address_still_names_the_extra(
 
 def test_results_travel_to_the_driver_once(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """The driver side of the ray engine without Ray: every result arrives twice."""
-    from nrtool.experiments import runner
-
     scratch = tmp_path / "worker-tmp"
     scratch.mkdir()
     monkeypatch.setattr(tempfile, "tempdir", str(scratch))  # the "worker's" TMPDIR
@@ -419,7 +413,7 @@ def test_results_travel_to_the_driver_once(tmp_path: Path, monkeypatch: pytest.M
         return real_write(path, write)
 
     monkeypatch.setattr(parallel, "execute", twice)
-    monkeypatch.setattr(runner, "write_atomic", spy)
+    monkeypatch.setattr(remote, "write_atomic", spy)
     rec = load_recipe(emulate_recipe(tmp_path / "emu.toml", CLIP, "[20, 36]", "stop_s = 0.3\n"
                                      "keep_events = false"))  # fmt: skip
     out = tmp_path / "o"
@@ -442,8 +436,6 @@ def test_results_travel_to_the_driver_once(tmp_path: Path, monkeypatch: pytest.M
 
 
 def test_dead_workers_scratch_is_removed(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from nrtool.experiments import runner
-
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     root = tmp_path / SCRATCH
     dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
@@ -452,7 +444,7 @@ def test_dead_workers_scratch_is_removed(tmp_path: Path, monkeypatch: pytest.Mon
     (stale / "run").mkdir(parents=True)
     alive = root / f"{os.getppid()}-xyz"  # a live process's: kept
     alive.mkdir()
-    runner._remove_dead_scratch(root)
+    remote.remove_dead_scratch(root)
     assert not stale.exists() and alive.exists()
 
 

@@ -10,14 +10,8 @@ from hypothesis.extra.numpy import arrays
 
 from nrtool.emulate import EMULATORS, make_emulator
 from nrtool.emulate import reference as ref_impl
-from nrtool.emulate.frame_diff import (
-    LogRule,
-    M0Config,
-    M1Config,
-    M2Config,
-    M3Config,
-    effective_theta,
-)
+from nrtool.emulate.base import effective_theta
+from nrtool.emulate.frame_diff import LogRule, M0Config, M1Config, M2Config, M3Config
 from nrtool.emulate.luma_log import M4Config
 from nrtool.emulate.pydvs import M5Config
 from nrtool.errors import ConfigError, EmulationError, UnknownPluginError

@@ -12,7 +12,9 @@ import pytest
 from nrtool.core import EventArray
 from nrtool.emulate import emulate_events
 from nrtool.errors import ConfigError, ReaderError, UnknownPluginError, WriterError
+from nrtool.experiments import calibration as cal
 from nrtool.experiments import compare as cmp
+from nrtool.experiments import compare_core as core
 from nrtool.synthetic import looming_box, moving_bar
 
 
@@ -27,7 +29,7 @@ def _events(fs, method: str, **params: object) -> EventArray:  # type: ignore[no
 
 def test_m1_against_its_own_events_agrees_perfectly(bar) -> None:  # type: ignore[no-untyped-def]
     ref = _events(bar, "m1")
-    res = cmp.compare_frames(bar, ref, methods=["m1"])
+    res = core.compare_frames(bar, ref, methods=["m1"])
     m = res.summary["methods"]["m1"]
     a = m["agreement"]
     assert a["corr"] == pytest.approx(1.0)
@@ -40,7 +42,7 @@ def test_m1_against_its_own_events_agrees_perfectly(bar) -> None:  # type: ignor
 
 def test_dvs_reference_correlates_with_every_method(bar) -> None:  # type: ignore[no-untyped-def]
     ref = _events(bar, "dvs")
-    res = cmp.compare_frames(bar, ref, methods=[*cmp.DEFAULT_METHODS, "m0"])
+    res = core.compare_frames(bar, ref, methods=[*core.DEFAULT_METHODS, "m0"])
     for name, m in res.summary["methods"].items():
         assert m["agreement"]["corr"] > 0.3, name
         assert m["agreement"]["polarity_agreement"] > 0.8, name
@@ -56,7 +58,7 @@ def test_size_and_pool(bar) -> None:  # type: ignore[no-untyped-def]
     from nrtool.core import SensorGeometry
 
     ref = _events(bar, "m1")
-    res = cmp.compare_frames(bar, ref, methods=["m1", "m4"], size=SensorGeometry(32, 24), pool=2)
+    res = core.compare_frames(bar, ref, methods=["m1", "m4"], size=SensorGeometry(32, 24), pool=2)
     iv = res.summary["intervals"]
     assert (iv["output_size"], iv["pooled_size"]) == ("32x24", "16x12")
     assert res.runs["m1"].net.shape[1:] == (24, 32)
@@ -72,7 +74,7 @@ def noisy():  # type: ignore[no-untyped-def]
 @pytest.mark.parametrize(("method", "tol"), [("m4", 0.02), ("m1", 0.1), ("dvs", 0.02)])
 def test_calibration_reaches_the_target_count(noisy, method: str, tol: float) -> None:  # type: ignore[no-untyped-def]
     target_rate = 30_000.0
-    res = cmp.compare_frames(
+    res = core.compare_frames(
         noisy, None, methods=[method], calibrate="rate", target_rate=target_rate
     )
     m = res.summary["methods"][method]
@@ -87,23 +89,23 @@ def test_calibration_reaches_the_target_count(noisy, method: str, tol: float) ->
 
 def test_calibrate_theta_on_a_known_curve() -> None:
     # count(θ) = 1e5 · e^(−10 θ): the exact answer for 5000 is ln(20) / 10.
-    res = cmp.calibrate_theta(lambda th: round(1e5 * math.exp(-10 * th)), "m4", 5000)
+    res = cal.calibrate_theta(lambda th: round(1e5 * math.exp(-10 * th)), "m4", 5000)
     assert res.converged
     assert res.theta == pytest.approx(math.log(20) / 10, rel=0.01)
     # Integer search: count = 255 − θ, target 100 → θ = 155.
-    res = cmp.calibrate_theta(lambda th: int(255 - th), "m1", 100)
+    res = cal.calibrate_theta(lambda th: int(255 - th), "m1", 100)
     assert (res.theta, res.achieved, res.converged) == (155.0, 100, True)
     # Unreachable target: stops at the bound, flagged.
-    res = cmp.calibrate_theta(lambda th: 10, "m3", 1000)
+    res = cal.calibrate_theta(lambda th: 10, "m3", 1000)
     assert not res.converged
     assert res.evaluations == 2
     with pytest.raises(ConfigError, match="target"):
-        cmp.calibrate_theta(lambda th: 1, "m1", 0)
+        cal.calibrate_theta(lambda th: 1, "m1", 0)
 
 
 def test_calibrate_active_matches_reference_pixels(noisy) -> None:  # type: ignore[no-untyped-def]
     ref = _events(noisy, "dvs")
-    res = cmp.compare_frames(noisy, ref, methods=["m3"], calibrate="active")
+    res = core.compare_frames(noisy, ref, methods=["m3"], calibrate="active")
     cal = res.summary["methods"]["m3"]["calibration"]
     assert cal["stat"] == "active_pixels"
     assert cal["target"] == res.reference.total_active  # type: ignore[union-attr]
@@ -112,9 +114,9 @@ def test_calibrate_active_matches_reference_pixels(noisy) -> None:  # type: igno
 
 def test_same_seed_same_summary_different_seed_differs(bar) -> None:  # type: ignore[no-untyped-def]
     ref = _events(bar, "m2")
-    a = cmp.compare_frames(bar, ref, methods=["dvs", "m1"], seed=4)
-    b = cmp.compare_frames(bar, ref, methods=["dvs", "m1"], seed=4)
-    c = cmp.compare_frames(bar, ref, methods=["dvs", "m1"], seed=5)
+    a = core.compare_frames(bar, ref, methods=["dvs", "m1"], seed=4)
+    b = core.compare_frames(bar, ref, methods=["dvs", "m1"], seed=4)
+    c = core.compare_frames(bar, ref, methods=["dvs", "m1"], seed=5)
     assert json.dumps(a.summary, sort_keys=True, default=str) == json.dumps(
         b.summary, sort_keys=True, default=str
     )
@@ -124,35 +126,35 @@ def test_same_seed_same_summary_different_seed_differs(bar) -> None:  # type: ig
 
 def test_option_errors(bar) -> None:  # type: ignore[no-untyped-def]
     with pytest.raises(UnknownPluginError, match="m9"):
-        cmp.compare_frames(bar, None, methods=["m9"])
+        core.compare_frames(bar, None, methods=["m9"])
     with pytest.raises(ConfigError, match="target-rate"):
-        cmp.compare_frames(bar, None, methods=["m1"], calibrate="rate")
+        core.compare_frames(bar, None, methods=["m1"], calibrate="rate")
     with pytest.raises(ConfigError, match="--calibrate"):
-        cmp.compare_frames(bar, None, methods=["m1"], calibrate="fast")
+        core.compare_frames(bar, None, methods=["m1"], calibrate="fast")
     with pytest.raises(ConfigError, match="twice"):
-        cmp.compare_frames(bar, None, methods=["m1", "M1"])
+        core.compare_frames(bar, None, methods=["m1", "M1"])
     with pytest.raises(ReaderError, match="two frames"):
-        cmp.compare_frames(bar[:1], None, methods=["m1"])
+        core.compare_frames(bar[:1], None, methods=["m1"])
     with pytest.raises(ConfigError, match=r"METHOD\.KEY"):
-        cmp.parse_method_overrides(["theta=3"], ["m1"])
+        core.parse_method_overrides(["theta=3"], ["m1"])
     with pytest.raises(ConfigError, match="m4"):
-        cmp.parse_method_overrides(["m4.theta=3"], ["m1"])
-    assert cmp.parse_method_overrides(["M1.theta=3"], ["m1", "m2"]) == {
+        core.parse_method_overrides(["m4.theta=3"], ["m1"])
+    assert core.parse_method_overrides(["M1.theta=3"], ["m1", "m2"]) == {
         "m1": ["theta=3"],
         "m2": [],
     }
 
 
 def test_m5_harness_default_and_override(bar) -> None:  # type: ignore[no-untyped-def]
-    res = cmp.compare_frames(bar, None, methods=["m5"])
+    res = core.compare_frames(bar, None, methods=["m5"])
     assert res.runs["m5"].params["m5_ref_init"] == "first_frame"
-    res = cmp.compare_frames(bar, None, methods=["m5"], overrides={"m5": ["m5_ref_init=constant"]})
+    res = core.compare_frames(bar, None, methods=["m5"], overrides={"m5": ["m5_ref_init=constant"]})
     assert res.runs["m5"].params["m5_ref_init"] == "constant"
 
 
 def test_write_results_files_and_refusal(bar, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     ref = _events(bar, "dvs")
-    res = cmp.compare_frames(bar, ref, methods=["m1", "dvs"])
+    res = core.compare_frames(bar, ref, methods=["m1", "dvs"])
     out = tmp_path / "cmp"
     written = cmp.write_results(res, out)
     assert {p.name for p in written} == set(cmp.RESULT_FILES)

@@ -8,14 +8,15 @@ from pathlib import Path
 import pytest
 
 from nrtool import __version__
-from nrtool.errors import ReaderError
-from nrtool.experiments.manifest import (
+from nrtool.core.documents.manifest import (
     MANIFEST,
     RunManifest,
     package_versions,
     read_manifest,
     write_manifest,
 )
+from nrtool.errors import ReaderError
+from nrtool.experiments.manifest import RENDERER, RENDERERS, renderer_label
 
 
 def test_round_trip_and_finish(tmp_path: Path) -> None:
@@ -53,9 +54,7 @@ def test_read_errors(tmp_path: Path) -> None:
         read_manifest(tmp_path)
 
 
-def test_renderer_label_follows_the_camera_setting():
-    from nrtool.experiments.manifest import RENDERER, RENDERERS, renderer_label
-
+def test_renderer_label_follows_the_camera_setting() -> None:
     assert renderer_label(None) == RENDERER == RENDERERS["raster"]
     assert renderer_label("paper-sim", ["camera.renderer=tiny"]) == "pybullet ER_TINY_RENDERER"
     assert renderer_label("no-such-set") == RENDERER  # the run itself reports the bad set

@@ -131,17 +131,17 @@ def test_a_bag_replays_to_collisions_and_a_clear_path_does_not(tmp_path, assets,
     hit = replay_recording(
         _write(tmp_path / "a", fmt), tmp_path / "out_a", scenario=sc, asset_dir=assets, plot=False
     )
-    assert hit["joint_states"] == "ik"
-    assert hit["metrics"]["N_collisions"] >= 1
-    assert hit["metrics"]["l_Y"] == pytest.approx(0.65, abs=1e-3)
+    assert hit.joint_states == "ik"
+    assert hit.metrics["N_collisions"] >= 1
+    assert hit.metrics["l_Y"] == pytest.approx(0.65, abs=1e-3)
     # the same EE path with the recorded obstacle 3 m to the side: no collision, success
     away = (OBSTACLE[0], OBSTACLE[1] + 3.0, OBSTACLE[2])
     clear = replay_recording(
         _write(tmp_path / "b", fmt, obstacle=away), tmp_path / "out_b", scenario=sc,
         asset_dir=assets, plot=False,
     )  # fmt: skip
-    assert clear["metrics"]["N_collisions"] == 0
-    assert clear["metrics"]["S"] == 1
+    assert clear.metrics["N_collisions"] == 0
+    assert clear.metrics["S"] == 1
 
 
 def test_tf_streams_need_and_follow_a_child_frame(tmp_path, assets):
@@ -170,7 +170,7 @@ def test_cli_replays_a_bag_and_reports_bad_topics(tmp_path, cli):
     code, _, err = cli(
         ["replay-trial", "--scenario", "15", "--ee-topic", "/x", "-o", str(tmp_path / "r3")]
     )
-    assert code == 1
+    assert code == 2  # a usage error (an option that needs another)
     assert "--from-recording" in err
 
 

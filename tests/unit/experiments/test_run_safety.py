@@ -16,17 +16,13 @@ from typing import Any
 
 import pytest
 
+from nrtool.core.atomic import partial_owner, pid_alive
+from nrtool.core.documents import RunDocument, RunManifest, read_manifest, write_json
 from nrtool.errors import RecipeError, WriterError
-from nrtool.experiments import manifest as mf
 from nrtool.experiments.recipe import load_recipe, recipe_from_dict
-from nrtool.experiments.runner import (
-    LOCK,
-    _write_log,
-    lock_run_dir,
-    plan_recipe,
-    run_recipe,
-)
-from nrtool.experiments.trial import check_output_dir, write_json
+from nrtool.experiments.run_task import write_run_log
+from nrtool.experiments.runner import LOCK, lock_run_dir, plan_recipe, run_recipe
+from nrtool.experiments.trial_files import check_output_dir
 
 REPO = Path(__file__).resolve().parents[3]
 CLIP = REPO / "datasets" / "synthetic" / "looming_box.mp4"
@@ -283,16 +279,16 @@ def test_replay_trial_output_dir_cleans_only_dead_partials(tmp_path: Path) -> No
 
 
 def test_partial_owner_names() -> None:
-    assert mf.partial_owner(".events.h5.123.partial") == 123
-    assert mf.partial_owner(".manifest.json.5.999.tmp") == 5
-    assert mf.partial_owner(".x.12.partial.mp4") == 12
-    assert mf.partial_owner(".out.h5.tmp-77") == 77
-    assert mf.partial_owner(".a.tmp") == 0
-    assert mf.partial_owner("metrics.json") is None
-    assert mf.partial_owner(".gitignore") is None
-    assert not mf.pid_alive(os.getpid(), this_process=False)
-    assert mf.pid_alive(os.getpid())  # by default this process is alive (it may be writing)
-    assert mf.pid_alive(os.getppid())
+    assert partial_owner(".events.h5.123.partial") == 123
+    assert partial_owner(".manifest.json.5.999.tmp") == 5
+    assert partial_owner(".x.12.partial.mp4") == 12
+    assert partial_owner(".out.h5.tmp-77") == 77
+    assert partial_owner(".a.tmp") == 0
+    assert partial_owner("metrics.json") is None
+    assert partial_owner(".gitignore") is None
+    assert not pid_alive(os.getpid(), this_process=False)
+    assert pid_alive(os.getpid())  # by default this process is alive (it may be writing)
+    assert pid_alive(os.getppid())
 
 
 # --------------------------------------------------------------------------- sweep sizes
@@ -342,10 +338,10 @@ def test_json_writers_name_their_file_on_a_full_disk(
     monkeypatch.setattr(Path, "replace", _enospc)  # the disk fills as the file is finished
     target = tmp_path / "manifest.json"
     with pytest.raises(WriterError, match=rf"^{target}: cannot write: No space left on device"):
-        mf.write_json_atomic(target, {"a": 1})
+        write_json(target, {"a": 1})
     target = tmp_path / "metrics.json"
     with pytest.raises(WriterError, match=rf"^{target}: cannot write: No space left on device"):
-        write_json(target, {"a": 1})
+        RunDocument(metrics={"a": 1}).write(target)
     assert list(tmp_path.iterdir()) == []  # no partial left
 
 
@@ -355,7 +351,7 @@ def test_run_log_names_its_file_on_a_full_disk(
     monkeypatch.setattr(os, "replace", _enospc)
     monkeypatch.setattr(Path, "replace", _enospc)
     with pytest.raises(WriterError, match=rf"^{tmp_path / 'log.txt'}: cannot write: No space"):
-        _write_log(tmp_path, ["line"])
+        write_run_log(tmp_path, ["line"])
     assert list(tmp_path.iterdir()) == []
 
 
@@ -381,14 +377,14 @@ def test_json_written_on_a_really_full_disk_names_its_file(tiny_disk: Path, fill
     fill_disk(tiny_disk, 0)
     target = tiny_disk / "manifest.json"
     with pytest.raises(WriterError, match=rf"^{target}: cannot write: No space left on device"):
-        mf.write_json_atomic(target, {"a": "x" * 100_000})
+        write_json(target, {"a": "x" * 100_000})
     assert sorted(p.name for p in tiny_disk.iterdir()) == ["filler.bin"]  # no partial left
 
 
 def test_an_old_manifest_read_back_does_not_describe_the_reading_machine(tmp_path: Path) -> None:
-    m = mf.RunManifest(scope="run", recipe_name="r", recipe_hash="0" * 16, kind="emulate")
+    m = RunManifest(scope="run", recipe_name="r", recipe_hash="0" * 16, kind="emulate")
     assert m.machine is not None and m.machine["cores"] >= 1  # written: this machine
     doc = m.model_dump(mode="json")
     del doc["machine"]  # as written by nrtool before the field existed
     (tmp_path / "manifest.json").write_text(json.dumps(doc))
-    assert mf.read_manifest(tmp_path).machine is None
+    assert read_manifest(tmp_path).machine is None

@@ -10,7 +10,8 @@ import pytest
 from nrtool.errors import MissingDependencyError, RecipeError
 from nrtool.experiments import parallel
 from nrtool.experiments.recipe import load_recipe
-from nrtool.experiments.runner import RunOutcome, is_finished, plan_recipe, run_recipe
+from nrtool.experiments.run_task import RunOutcome, is_finished
+from nrtool.experiments.runner import plan_recipe, run_recipe
 
 REPO = Path(__file__).resolve().parents[3]
 CLIP = REPO / "datasets" / "synthetic" / "looming_box.mp4"

@@ -81,4 +81,4 @@ def test_cache_files_load_in_pybullet(tmp_path):
     with World() as world:
         assert pb.loadTexture(str(png), physicsClientId=world.cid) >= 0
         assert pb.createVisualShape(pb.GEOM_MESH, fileName=str(obj), physicsClientId=world.cid) >= 0
-    assert not list(tmp_path.rglob("*.tmp"))
+    assert not [p for p in tmp_path.rglob(".*") if p.name.endswith((".tmp", ".partial"))]

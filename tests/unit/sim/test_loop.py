@@ -66,6 +66,7 @@ def test_collision_counting_on_scripted_pass_through(asset_dir):
         assert counter.samples == int(log.sum())
 
 
+@pytest.mark.slow  # runs a pybullet closed-loop trial
 def test_baseline_collides_on_task1(asset_dir):
     spec = get_scenario("12").trial_spec()
     res = run_trial(spec, asset_dir=asset_dir)
@@ -94,6 +95,7 @@ def _short(schedule, **kw):
     return LoopConfig(schedule=schedule, motion=MotionConfig(timeout_s=1.0), **kw)
 
 
+@pytest.mark.slow  # runs a pybullet closed-loop trial
 def test_realtime_schedule_renders_only_used_pairs(asset_dir):
     spec = get_scenario("4").trial_spec()
     fb = ImageFeedback("pair")
@@ -115,6 +117,7 @@ def test_realtime_schedule_renders_only_used_pairs(asset_dir):
     assert res.timings_s["snn"] == pytest.approx(7 * 2e-4)
 
 
+@pytest.mark.slow  # runs a pybullet closed-loop trial
 def test_synchronous_schedule_processes_every_frame(asset_dir):
     spec = get_scenario("4").trial_spec()
     fb = ImageFeedback("pair")
@@ -124,6 +127,7 @@ def test_synchronous_schedule_processes_every_frame(asset_dir):
     assert res.trajectory.phi_decoded[0, 1] != 0.0  # zero latency
 
 
+@pytest.mark.slow  # runs a pybullet closed-loop trial
 def test_same_seed_is_bit_identical_and_seed_matters(asset_dir):
     spec = get_scenario("13").trial_spec()
     cfg = LoopConfig(motion=MotionConfig(timeout_s=1.0), record_frames=True)
@@ -135,6 +139,23 @@ def test_same_seed_is_bit_identical_and_seed_matters(asset_dir):
     assert trial_metrics(a.trajectory) == trial_metrics(b.trajectory)
     assert not np.array_equal(a.frames.frames, c.frames.frames)  # camera noise follows the seed
     assert a.trajectory.digest() != c.trajectory.digest()
+
+
+@pytest.mark.slow  # runs a pybullet closed-loop trial
+def test_progress_callback_follows_simulated_time_and_changes_nothing(asset_dir):
+    spec = get_scenario("13").trial_spec()
+    cfg = LoopConfig(motion=MotionConfig(timeout_s=1.0))
+    seen: list[tuple[float, float]] = []
+    a = run_trial(spec, cfg, ImageFeedback(), seed=5, asset_dir=asset_dir)
+    b = run_trial(
+        spec, cfg, ImageFeedback(), seed=5, asset_dir=asset_dir,
+        on_progress=lambda t, m: seen.append((t, m)),
+    )  # fmt: skip
+    assert a.trajectory.digest() == b.trajectory.digest()
+    ts = [t for t, _ in seen]
+    assert ts == sorted(ts) and ts[0] == 0.0 and seen[-1] == (1.0, 1.0)
+    assert {m for _, m in seen} == {1.0}
+    assert 9 <= len(seen) <= 12  # every 0.1 s simulated, and once at the end
 
 
 def test_rates_must_divide_the_physics_rate(asset_dir):

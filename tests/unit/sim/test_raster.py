@@ -4,17 +4,19 @@ import numpy as np
 import pytest
 
 from nrtool.errors import SimError
+from nrtool.experiments.scenarios import get_scenario
+from nrtool.experiments.trial import build_trial, run_setup
 from nrtool.sim import AssetCache, CameraConfig, SceneBuilder, SceneSpec, World, WristCamera
-from nrtool.sim.raster import RasterScene, cube_geometry, raster_scene, read_obj
+from nrtool.sim.geometry import cube_geometry, read_obj
+from nrtool.sim.loop import TOOL_ROTATION
+from nrtool.sim.raster import RasterScene, raster_scene
+from nrtool.sim.robot import ArmConfig, Gen3, write_gen3_urdf
 
 pytestmark = pytest.mark.sim
 
 
 def _frames(scenario: str, renderer: str, sim_s: float, params: str = "paper-sim") -> np.ndarray:
     """Noise-free frames of every camera tick along the baseline path (renderer-independent)."""
-    from nrtool.experiments.scenarios import get_scenario
-    from nrtool.experiments.trial import build_trial, run_setup
-
     setup = build_trial(
         get_scenario(scenario), "none", params, 0,
         overrides=[f"motion.timeout_s={sim_s}", "camera.noise_std=0",
@@ -37,6 +39,7 @@ def _assert_same(a: np.ndarray, b: np.ndarray) -> None:
     ("scenario", "params"),
     [("12", "paper-sim"), ("20", "tuned_task1")],  # empty + static spiky; kitchen + moving box
 )
+@pytest.mark.slow  # runs a pybullet closed-loop trial
 def test_raster_draws_tinyrenderer_frames(scenario, params):
     _assert_same(_frames(scenario, "raster", 1.0, params), _frames(scenario, "tiny", 1.0, params))
 
@@ -78,9 +81,6 @@ def test_read_obj_fans_polygons_and_keeps_attributes(tmp_path):
 
 
 def test_raster_needs_its_scene_and_rejects_unsupported_shapes(asset_dir):
-    from nrtool.sim.loop import TOOL_ROTATION
-    from nrtool.sim.robot import ArmConfig, Gen3, write_gen3_urdf
-
     with World() as world:
         built = SceneBuilder(world.cid, AssetCache(asset_dir)).build(SceneSpec(background="empty"))
         with pytest.raises(SimError, match="needs the scene"):

@@ -6,17 +6,16 @@ import pytest
 
 from nrtool.errors import SimError
 from nrtool.sim import ArmConfig, AssetCache, World
-from nrtool.sim.loop import TOOL_ROTATION
-from nrtool.sim.robot import (
+from nrtool.sim.gen3_model import (
     HOME_Q,
     JOINTS,
-    Gen3,
     dh_forward_kinematics,
     gen3_urdf,
     rotvec_from_matrix,
     urdf_forward_kinematics,
-    write_gen3_urdf,
 )
+from nrtool.sim.loop import TOOL_ROTATION
+from nrtool.sim.robot import Gen3, write_gen3_urdf
 
 pytestmark = pytest.mark.sim
 

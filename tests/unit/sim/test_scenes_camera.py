@@ -1,4 +1,6 @@
 import hashlib
+import importlib.util
+from math import erf, sqrt
 
 import numpy as np
 import pytest
@@ -12,9 +14,13 @@ from nrtool.sim import (
     SceneSpec,
     World,
     WristCamera,
+    camera,
 )
 from nrtool.sim._pybullet import pb
+from nrtool.sim.assets import icosphere
+from nrtool.sim.camera import _bgr_with_noise, rounded_noise_table, start_renderer
 from nrtool.sim.loop import TOOL_ROTATION
+from nrtool.sim.raster import raster_scene
 from nrtool.sim.scenes import ObstacleMotionSpec
 
 pytestmark = pytest.mark.sim
@@ -25,8 +31,6 @@ EYE = np.array([0.0, 0.0, 0.40])
 def _render(
     asset_dir, scene: SceneSpec, seed: int = 0, noise: float = 0.007, renderer: str = "raster"
 ) -> np.ndarray:
-    from nrtool.sim.raster import raster_scene
-
     with World() as world:
         builder = SceneBuilder(world.cid, AssetCache(asset_dir))
         built = builder.build(scene)
@@ -106,8 +110,6 @@ def test_spiky_sphere_has_no_false_penetration_between_spikes(asset_dir):
         b = SceneBuilder(world.cid, AssetCache(asset_dir))
         body = b.obstacle(ObstacleSpec(shape="spiky_sphere", position=(0.0, 0.0, 1.0), size=size))
         # a direction between spikes: the centre of an icosphere(1) face
-        from nrtool.sim.assets import icosphere
-
         ico = icosphere(1)
         d = ico.vertices[ico.faces[0]].mean(axis=0)
         d /= np.linalg.norm(d)
@@ -137,10 +139,6 @@ def test_obstacle_motion():
 
 def test_rounded_noise_table_matches_the_rounded_gaussian():
     """The table draws rint(N(0, σ)) exactly (to 2⁻¹⁶ per level): old and new noise agree."""
-    from math import erf, sqrt
-
-    from nrtool.sim.camera import rounded_noise_table
-
     sigma = 0.007 * 255.0
     table = rounded_noise_table(sigma)
     assert table.shape == (65536,)
@@ -172,10 +170,6 @@ def test_renderer_choice_is_validated():
 
 
 def test_egl_falls_back_to_tiny_with_one_warning(monkeypatch):
-    import importlib.util
-
-    from nrtool.sim import camera
-
     monkeypatch.setattr(camera, "_FAILED", set())
     real = importlib.util.find_spec
     monkeypatch.setattr(
@@ -190,8 +184,6 @@ def test_egl_falls_back_to_tiny_with_one_warning(monkeypatch):
 
 def test_egl_renderer_sees_the_scene(asset_dir):
     """Started before the bodies (as run_trial does), EGL renders the obstacle."""
-    from nrtool.sim.camera import start_renderer
-
     ob = ObstacleSpec(shape="buckyball", color="red", position=(0.38, 0.0, 0.4725))
     images = {}
     for with_ob in (False, True):
@@ -210,8 +202,6 @@ def test_egl_renderer_sees_the_scene(asset_dir):
 
 
 def test_noise_pass_equals_the_numpy_reference():
-    from nrtool.sim.camera import _bgr_with_noise, rounded_noise_table
-
     table = rounded_noise_table(0.007 * 255.0)
     rng = np.random.default_rng(5)
     rgba = rng.integers(0, 256, (12, 16, 4), dtype=np.uint8)
