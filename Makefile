@@ -23,7 +23,7 @@ $(STAMP): pyproject.toml constraints.txt | $(PY)
 
 setup: $(STAMP)  ## create .venv and install nrtool with its dev tools (idempotent)
 
-test: $(STAMP)  ## the fast suite (everything not marked slow); about 10 minutes on 2 cores at most
+test: $(STAMP)  ## the fast suite (everything not marked slow); about 2 minutes on 2 cores (goal: 3 at most)
 	$(PY) -m pytest -q -m "not slow and not gpu" -n 2 --dist loadfile
 
 test-slow: $(STAMP)  ## the slow tests only

@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from nrtool.core.trajectory import Trajectory
 from nrtool.errors import ReaderError
-from nrtool.io.hdf5 import create_h5
+from nrtool.io.hdf5 import create_h5, read_h5_group
 
 __all__ = [
     "TRAJECTORY_FORMAT",
@@ -79,22 +79,18 @@ def read_trajectory_h5(path: Path) -> Trajectory:
     Raises:
         ReaderError: not such a file or unreadable.
     """
-    import h5py
-
+    arrays, attrs = read_h5_group(
+        path, format_name=TRAJECTORY_FORMAT, group="trajectory", what="trajectory"
+    )
     try:
-        with h5py.File(path, "r") as f:
-            if f.attrs.get("format") != TRAJECTORY_FORMAT:
-                msg = f"{path}: not an nrtool trajectory file"
-                raise ReaderError(msg)
-            arrays = {k: np.asarray(v[()]) for k, v in f["trajectory"].items()}
-            return Trajectory.from_arrays(
-                arrays,
-                reason=str(f.attrs["reason"]),
-                pair_names=tuple(json.loads(str(f.attrs["pair_names"]))),
-                meta=json.loads(str(f.attrs["meta"])),
-            )
-    except (OSError, KeyError) as err:
-        msg = f"{path}: cannot read trajectory: {err}"
+        return Trajectory.from_arrays(
+            arrays,
+            reason=str(attrs["reason"]),
+            pair_names=tuple(json.loads(str(attrs["pair_names"]))),
+            meta=json.loads(str(attrs["meta"])),
+        )
+    except (KeyError, ValueError) as err:
+        msg = f"{path}: cannot read the trajectory: {err}"
         raise ReaderError(msg) from err
 
 
@@ -115,5 +111,5 @@ def read_perception_h5(path: Path) -> dict[str, NDArray[np.float64]]:
                 return {}
             return {k: np.asarray(v[()], dtype=np.float64) for k, v in f["perception"].items()}
     except OSError as err:
-        msg = f"{path}: cannot read trajectory: {err}"
+        msg = f"{path}: cannot read the trajectory: {err}"
         raise ReaderError(msg) from err

@@ -6,7 +6,9 @@
 * :mod:`nrtool.reporting.plots` — figure basics (new figure, atomic saving, colours) and the
   ``compare-methods`` figures; :mod:`~nrtool.reporting.run_plots` (``report plot``),
   :mod:`~nrtool.reporting.paper_plots` (``report paper``) and
-  :mod:`~nrtool.reporting.snn_plots` (``snn --plot``) hold the others;
+  :mod:`~nrtool.reporting.snn_plots` (``snn --plot``) and
+  :mod:`~nrtool.reporting.trial_plots` (``replay-trial``: 3D plot, camera/events video) hold
+  the others;
 * :mod:`nrtool.reporting.paper` — ``nrtool report paper`` (with ``paper_model``,
   ``paper_sources``, ``paper_stats``, ``paper_tables``, ``paper_figures``, ``paper_display``,
   ``paper_values`` and ``html``).

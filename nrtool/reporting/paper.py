@@ -82,8 +82,8 @@ Modules: :mod:`~nrtool.reporting.paper_model` (ids, titles, the report object),
 
 The closed-loop figures need the trajectory files; the reporting layer may not import
 :mod:`nrtool.experiments`, so the caller passes its readers (``read_trajectory``,
-``read_perception``: :func:`nrtool.experiments.trial.read_trajectory_h5` and
-:func:`~nrtool.experiments.trial.read_perception_h5`); without them those figures are left out.
+``read_perception``: :func:`nrtool.io.trajectory_h5.read_trajectory_h5` and
+:func:`~nrtool.io.trajectory_h5.read_perception_h5`); without them those figures are left out.
 """
 
 from __future__ import annotations

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from nrtool.core.documents.runs import MethodsRunDocument, read_document
 from nrtool.errors import ReaderError
 from nrtool.reporting.numeric import as_floats
 from nrtool.reporting.paper_model import FigureSpec, report_warning
@@ -25,7 +26,6 @@ from nrtool.reporting.paper_plots import (
     seed_spread_figure,
     trajectory_comparison_figure,
 )
-from nrtool.reporting.paper_sources import read_json_object
 from nrtool.reporting.paper_stats import cell_rng
 from nrtool.reporting.paper_tables import finite_int, natural_key, variant_labels
 
@@ -248,11 +248,13 @@ def _compare_figure_names(d: Path) -> Sequence[str]:
 
 
 def _methods_figure_names(d: Path) -> Sequence[str]:
-    doc = read_json_object(d / "metrics.json") or {}
-    figs = doc.get("figures")
-    if isinstance(figs, list) and all(isinstance(f, str) for f in figs):
+    try:
+        doc = read_document(d / "metrics.json")
+    except ReaderError:  # an unreadable run is reported by collect; its figures are the defaults
+        doc = None
+    if isinstance(doc, MethodsRunDocument) and doc.figures:
         # names only: a figure entry may not point outside its run directory
-        return [Path(f).name for f in figs]
+        return [Path(f).name for f in doc.figures]
     return ("event_images.png", "spikes.png")
 
 

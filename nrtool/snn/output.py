@@ -32,11 +32,12 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import h5py
 import numpy as np
 from numpy.typing import NDArray
 
-from nrtool.errors import ReaderError, WriterError
+from nrtool import __version__
+from nrtool.errors import WriterError
+from nrtool.io.hdf5 import create_h5, read_h5_group
 
 __all__ = ["COMPRESSIONS", "FORMAT_NAME", "FORMAT_VERSION", "read_snn_h5", "write_snn_h5"]
 
@@ -78,9 +79,6 @@ def write_snn_h5(
     Raises:
         WriterError: the file cannot be written, or an unknown compression.
     """
-    from nrtool import __version__
-    from nrtool.io.hdf5 import create_h5
-
     dest = Path(path)
     filters = _filters(compression)
     with create_h5(dest, "SNN result") as f:
@@ -108,21 +106,11 @@ def read_snn_h5(path: str | Path) -> tuple[dict[str, NDArray[Any]], dict[str, An
     """
     import hdf5plugin  # noqa: F401 - registers the Blosc filter for blosc-lz4 files
 
-    p = Path(path)
-    try:
-        with h5py.File(p, "r") as f:
-            if f.attrs.get("format") != FORMAT_NAME:
-                msg = f"{p}: not an nrtool snn output (format != {FORMAT_NAME!r})"
-                raise ReaderError(msg)
-            steps = {k: np.asarray(v[()]) for k, v in f["steps"].items()}
-            attrs: dict[str, Any] = {}
-            for k, v in f.attrs.items():
-                val = v.decode() if isinstance(v, bytes) else v
-                if isinstance(val, str) and val[:1] in "[{":
-                    with contextlib.suppress(json.JSONDecodeError):
-                        val = json.loads(val)
-                attrs[k] = val
-    except OSError as err:
-        msg = f"{p}: not a readable HDF5 file ({err})"
-        raise ReaderError(msg) from err
+    steps, raw = read_h5_group(path, format_name=FORMAT_NAME, group="steps", what="SNN result")
+    attrs: dict[str, Any] = {}
+    for k, val in raw.items():
+        if isinstance(val, str) and val[:1] in "[{":
+            with contextlib.suppress(json.JSONDecodeError):
+                val = json.loads(val)
+        attrs[k] = val
     return steps, attrs

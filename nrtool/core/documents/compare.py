@@ -14,11 +14,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict
 
-from nrtool.core.documents.base import Document, validation_message
-from nrtool.core.documents.jsonio import read_json
-from nrtool.errors import ReaderError
+from nrtool.core.documents.base import Document, read_model
 
 __all__ = [
     "SUMMARY",
@@ -162,14 +160,4 @@ def read_compare_summary(path: str | Path) -> CompareSummary:
         ReaderError: missing, not JSON, not an object, or a field of the wrong type — one line
             naming the file and the field.
     """
-    p = Path(path)
-    if p.is_dir():
-        p = p / SUMMARY
-    data = read_json(p)
-    if not isinstance(data, dict):
-        msg = f"{p}: expected a JSON object, got {type(data).__name__}"
-        raise ReaderError(msg)
-    try:
-        return CompareSummary.model_validate(data)
-    except ValidationError as err:
-        raise ReaderError(validation_message(p, data, err, "compare-methods summary")) from None
+    return read_model(path, CompareSummary, default_name=SUMMARY, what="compare-methods summary")

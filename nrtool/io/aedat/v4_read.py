@@ -39,7 +39,7 @@ from nrtool.io.aedat.flatbuffers import (
 from nrtool.io.aedat.header import A4_STREAM_KINDS, A4StreamDef
 from nrtool.io.aedat.v4_container import Aedat4File
 from nrtool.io.base import Recording, StreamInfo
-from nrtool.io.ros.codecs import decode_aedat4_events
+from nrtool.io.codecs import decode_aedat4_events
 from nrtool.io.sniff import sniff_aedat4
 
 __all__ = ["Aedat4Recording"]

@@ -20,6 +20,7 @@ from nrtool.io.hdf5.reader import (
     is_nrtool_hdf5,
     open_hdf5,
     read_events_h5,
+    read_h5_group,
 )
 from nrtool.io.hdf5.sequence import MvsecSequenceRecording
 from nrtool.io.hdf5.writer import Hdf5EventWriter, create_h5, write_events_h5
@@ -37,5 +38,6 @@ __all__ = [
     "is_nrtool_hdf5",
     "open_hdf5",
     "read_events_h5",
+    "read_h5_group",
     "write_events_h5",
 ]

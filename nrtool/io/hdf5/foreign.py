@@ -310,12 +310,7 @@ class ForeignHdf5Recording(Recording):
                         tuple(ig[names[0]].shape),
                     )
                 )
-        if src.sensor is None:
-            src.sensor = (
-                SensorGeometry(frames[0].shape[1], frames[0].shape[0])
-                if frames
-                else self._extent(src)
-            )
+        self._default_sensor(src, frames)
         return [src], frames
 
     def _table(
@@ -365,12 +360,7 @@ class ForeignHdf5Recording(Recording):
                 _FrameSource("frames", ft, lambda a, b: np.asarray(fd[a:b]), tuple(fd.shape[1:]))
             )
         src = _EventSource("events", int(ds.shape[0]), read, time_at, _attr_sensor(self.path, h5))
-        if src.sensor is None:
-            src.sensor = (
-                SensorGeometry(frames[0].shape[1], frames[0].shape[0])
-                if frames
-                else self._extent(src)
-            )
+        self._default_sensor(src, frames)
         return [src], frames
 
     def _open_mvsec_excerpt(self) -> tuple[list[_EventSource], list[_FrameSource]]:
@@ -459,6 +449,15 @@ class ForeignHdf5Recording(Recording):
         if src.sensor is None:
             src.sensor = self._extent(src)
         return [src], []
+
+    def _default_sensor(self, src: _EventSource, frames: list[_FrameSource]) -> None:
+        """A source without sensor attributes: the frames' size, else the events' extent."""
+        if src.sensor is None:
+            src.sensor = (
+                SensorGeometry(frames[0].shape[1], frames[0].shape[0])
+                if frames
+                else self._extent(src)
+            )
 
     def _extent(self, src: _EventSource, default: SensorGeometry | None = None) -> SensorGeometry:
         """Sensor size from the data (a streaming pass) when the file does not state it."""

@@ -29,7 +29,14 @@ from nrtool.io.hdf5.foreign import ForeignHdf5Recording
 from nrtool.io.hdf5.layout import CHUNK_EVENTS, EVENT_COLUMNS, FORMAT_NAME, FORMAT_VERSION
 from nrtool.io.sniff import sniff_hdf5, with_sniff
 
-__all__ = ["NrtoolHdf5Recording", "frames_chunks", "is_nrtool_hdf5", "open_hdf5", "read_events_h5"]
+__all__ = [
+    "NrtoolHdf5Recording",
+    "frames_chunks",
+    "is_nrtool_hdf5",
+    "open_hdf5",
+    "read_events_h5",
+    "read_h5_group",
+]
 
 
 def is_nrtool_hdf5(path: str | Path) -> bool:
@@ -39,6 +46,38 @@ def is_nrtool_hdf5(path: str | Path) -> bool:
             return bool(h5.attrs.get("format") == FORMAT_NAME and "events" in h5)
     except OSError:
         return False
+
+
+def read_h5_group(
+    path: str | Path, *, format_name: str, group: str, what: str
+) -> tuple[dict[str, NDArray[Any]], dict[str, Any]]:
+    """Read one of nrtool's side files (a trajectory, an SNN result): its columns and attributes.
+
+    Args:
+        path: the HDF5 file.
+        format_name: the ``format`` attribute the file must carry.
+        group: the group whose datasets are the columns (``"trajectory"``, ``"steps"``).
+        what: what the file holds, for messages (``"trajectory"``, ``"SNN result"``).
+
+    Returns:
+        ``(columns, attrs)``: every dataset of ``group`` as an array, and the file's attributes
+        (bytes decoded to ``str``, JSON left as text for the caller).
+
+    Raises:
+        ReaderError: not such a file, the group is missing, or the file is unreadable.
+    """
+    p = Path(path)
+    try:
+        with h5py.File(p, "r") as f:
+            if f.attrs.get("format") != format_name:
+                msg = f"{p}: not an nrtool {what} file (format != {format_name!r})"
+                raise ReaderError(msg)
+            columns = {k: np.asarray(v[()]) for k, v in f[group].items()}
+            attrs = {k: v.decode() if isinstance(v, bytes) else v for k, v in f.attrs.items()}
+    except (OSError, KeyError) as err:
+        msg = f"{p}: cannot read the {what}: {err}"
+        raise ReaderError(msg) from err
+    return columns, attrs
 
 
 def _decode_attr(v: Any) -> Any:

@@ -5,7 +5,6 @@
 - :mod:`~nrtool.io.ros.msgtypes`: the message type names nrtool reads and their kinds.
 - :mod:`~nrtool.io.ros.typestore`: rosbags typestores, stored definitions, layout checks.
 - :mod:`~nrtool.io.ros.cdr`: the ROS1/CDR byte cursor and the CDR header writer.
-- :mod:`~nrtool.io.ros.codecs`: the compiled (numba) event decoders, by name.
 - :mod:`~nrtool.io.ros.events`, :mod:`~nrtool.io.ros.images`, :mod:`~nrtool.io.ros.poses`:
   messages → arrays (and the CDR encoders of events and images).
 - :mod:`~nrtool.io.ros.topics`: a topic and the decoder of its messages.
@@ -18,7 +17,6 @@ rosbags, mcap, numba and OpenCV are imported on first use, not with this package
 
 from __future__ import annotations
 
-from nrtool.io.ros.codecs import decode_aedat4_events
 from nrtool.io.ros.events import (
     EventBlock,
     EventPacket,
@@ -83,7 +81,6 @@ __all__ = [
     "TopicInfo",
     "add_builtin_types",
     "builtin_typestore",
-    "decode_aedat4_events",
     "decode_compressed_image",
     "decode_event_array",
     "decode_evt3",

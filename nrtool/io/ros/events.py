@@ -7,10 +7,10 @@ bytes; no per-event Python loop runs on the fast paths:
 - ``dvs_msgs/EventArray`` and its field-for-field aliases (``prophesee_event_msgs``,
   ``dv_ros_msgs``, ``dv_ros2_msgs``): ROS1 packs every event in 13 bytes; in CDR element 0
   takes 14 bytes and every later element 16 (its start is 2 mod 4), so element 0 is read apart
-  from the rest (:func:`~nrtool.io.ros.codecs.decode_dvs_elements`).
+  from the rest (:func:`~nrtool.io.codecs.decode_dvs_elements`).
 - ``event_camera_msgs/EventPacket`` (and the legacy ``event_array_msgs/EventArray``): the
   ``events`` byte array is a view; encodings ``evt3`` (:mod:`nrtool.io.evt`) and
-  ``libcaer_cmp`` (:mod:`nrtool.io.ros.codecs`) are decoded by compiled kernels, ``libcaer`` and
+  ``libcaer_cmp`` (:mod:`nrtool.io.codecs`) are decoded by compiled kernels, ``libcaer`` and
   ``mono`` by numpy. EVT 3.0
   is stateful across messages (24-bit time, unwrapped) and carries external triggers, counted
   separately (:class:`PacketDecoder`).
@@ -31,8 +31,8 @@ from numpy.typing import NDArray
 from nrtool.core.events import EventArray
 from nrtool.errors import ReaderError
 from nrtool.io import evt
+from nrtool.io.codecs import decode_cmp_words, decode_dvs_elements
 from nrtool.io.ros.cdr import ByteCursor, cdr_header
-from nrtool.io.ros.codecs import decode_cmp_words, decode_dvs_elements
 from nrtool.io.ros.msgtypes import Serialization
 from nrtool.io.ros.typestore import time_ns
 

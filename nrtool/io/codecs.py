@@ -1,5 +1,8 @@
 """Compiled decoders of packed event words and records (numba), in an explicit registry.
 
+Shared by the ROS event messages (:mod:`nrtool.io.ros.events`) and AEDAT 4
+(:mod:`nrtool.io.aedat.v4_read`); EVT 2/3 words have their own module, :mod:`nrtool.io.evt`.
+
 ``formats.md`` §6–§7 and §3 (AEDAT 4). The kernels are plain Python functions listed by name
 in :data:`KERNELS`; :func:`compiled` compiles one with numba on first use (``cache=True``: the
 machine code is cached on disk, as described in :mod:`nrtool.emulate._kernels`) and keeps it.
