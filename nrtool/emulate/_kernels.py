@@ -11,11 +11,12 @@ scales with the history. Plain numpy equivalents live in :mod:`nrtool.emulate.re
 and ``nrtool bench emulate`` check that both agree bit for bit.
 
 **Numba's on-disk cache** (the one description for every kernel of nrtool outside ``snn``: these,
-the AEDAT 4 / libcaer decoders of :mod:`nrtool.io.codecs`, the EVT decoders of
-:mod:`nrtool.io.evt` and the Prophesee decoders of :mod:`nrtool.io.prophesee`). Every kernel is ``njit(cache=True)`` without a signature: nothing is
-compiled when a module is imported; the first call with a new argument type compiles that
-specialisation (~0.5-5 s) and writes it to disk, and every later process loads it instead. So
-kernels are compiled once per machine, on first use; ``make setup`` needs no compile step.
+the AEDAT 4 / libcaer decoders of :mod:`nrtool.io.codecs`, the EVT decoders of :mod:`nrtool.io.evt`
+and the Prophesee decoders of :mod:`nrtool.io.prophesee`). Every kernel is ``njit(cache=True)``
+without a signature: nothing is compiled when a module is imported; the first call with a new
+argument type compiles that specialisation (~0.5-5 s) and writes it to disk, and every later process
+loads it instead. So kernels are compiled once per machine, on first use; ``make setup`` needs no
+compile step.
 Checked against numba 0.68 (``numba/core/caching.py``):
 
 - **Where.** The first of: ``$NUMBA_CACHE_DIR/<folder>_<sha1 of the source folder>/`` when that

@@ -22,13 +22,15 @@ the one with an exact numpy counterpart.
 
 from __future__ import annotations
 
-import time
+from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from nrtool.core.timing import timed
 from nrtool.emulate.base import PooledEmulator, ReferenceStep
 from nrtool.emulate.pipeline import make_emulator, pooled_factors, resize_image
 from nrtool.emulate.registry import emulator_class, method_names
@@ -50,6 +52,16 @@ def _frames(hw: tuple[int, int], n: int) -> tuple[list[NDArray[np.uint8]], NDArr
 
 def _median_ms(times: list[float]) -> float:
     return float(np.median(times) * 1e3)
+
+
+def _reference_image(
+    step: ReferenceStep,
+    post: Callable[[NDArray[np.int8]], NDArray[np.int8]],
+    frame: NDArray[np.uint8],
+    t_us: int,
+) -> NDArray[np.int8]:
+    """One step of the plain-numpy reference, pooled like the fast path (timed as one unit)."""
+    return post(step(frame, t_us))
 
 
 def _bench_method(
@@ -83,9 +95,8 @@ def _bench_method(
     state = emu.init_state(frames[0], int(t[0]))
     state0 = state
     for k in range(first, len(frames)):
-        t0 = time.perf_counter()
-        img, state = fast_step(k, state)
-        fast_t.append(time.perf_counter() - t0)
+        dt, (img, state) = timed(partial(fast_step, k, state))
+        fast_t.append(dt)
         fast_imgs.append(img)
     n_ev = int(sum(np.count_nonzero(a) for a in fast_imgs))
     if caps.reference is None:
@@ -95,9 +106,8 @@ def _bench_method(
     base_t: list[float] = []
     step: ReferenceStep = caps.reference(emu.config, frames[0], int(t[0]), state0)
     for k in range(first, len(frames)):
-        t0 = time.perf_counter()
-        img = post_base(step(frames[k], int(t[k])))
-        base_t.append(time.perf_counter() - t0)
+        dt, img = timed(partial(_reference_image, step, post_base, frames[k], int(t[k])))
+        base_t.append(dt)
         base_imgs.append(img)
     equal = all(np.array_equal(a, b) for a, b in zip(fast_imgs, base_imgs, strict=True))
     return _median_ms(fast_t), _median_ms(base_t), equal, n_ev

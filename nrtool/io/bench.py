@@ -50,6 +50,7 @@ import numpy as np
 
 from nrtool.core.events import EventArray
 from nrtool.core.geometry import SensorGeometry
+from nrtool.core.timing import median_seconds
 
 __all__ = ["run"]
 
@@ -59,12 +60,8 @@ _PER_MSG = 20_000
 
 
 def _median_time(fn: Callable[[], int], repeats: int) -> tuple[float, int]:
-    times, n = [], 0
-    for _ in range(repeats):
-        t = time.perf_counter()
-        n = fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times), n
+    """(median seconds, the event count of the last call) of ``repeats`` calls of ``fn``."""
+    return median_seconds(fn, repeats)
 
 
 def _row(

@@ -23,13 +23,13 @@ package may not import.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from functools import partial
 from typing import Any
 
 import numpy as np
 
+from nrtool.core.timing import median_seconds
 from nrtool.snn.backends import Backend, NumbaBackend, NumpyBackend
 from nrtool.snn.config import SnnConfig
 from nrtool.snn.encode import SpikeTrains, encode
@@ -50,12 +50,8 @@ def event_image(density: float, rng: np.random.Generator, hw: tuple[int, int] = 
 
 
 def _median_ms(fn: Callable[[], Any], reps: int) -> float:
-    ts = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts) * 1e3)
+    """Median wall time of ``reps`` calls of ``fn`` in ms (core.timing.median_seconds)."""
+    return median_seconds(fn, reps)[0] * 1e3
 
 
 def _floor_ms(bk: NumbaBackend, synops: int, reps: int, rng: np.random.Generator) -> float:
