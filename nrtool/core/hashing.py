@@ -5,7 +5,7 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
-__all__ = ["sha256_bytes", "sha256_file", "short_digest"]
+__all__ = ["sha256_bytes", "sha256_file", "sha256_tree", "short_digest"]
 
 _CHUNK = 1 << 20  # 1 MiB: large enough that Python's loop is no cost next to hashing
 
@@ -20,6 +20,25 @@ def sha256_file(path: str | Path) -> str:
     with Path(path).open("rb") as fh:
         while chunk := fh.read(_CHUNK):
             h.update(chunk)
+    return h.hexdigest()
+
+
+def sha256_tree(path: str | Path) -> str:
+    """The hex sha256 of a file, or of a folder: every file's relative name and digest, sorted.
+
+    A folder's digest does not depend on the order the filesystem lists it in, nor on where
+    the folder sits (names are relative, POSIX-style).
+
+    Raises:
+        OSError: a file cannot be read.
+    """
+    root = Path(path)
+    if root.is_file():
+        return sha256_file(root)
+    h = hashlib.sha256()
+    for p in sorted(q for q in root.rglob("*") if q.is_file()):
+        h.update(p.relative_to(root).as_posix().encode() + b"\0")
+        h.update(bytes.fromhex(sha256_file(p)))
     return h.hexdigest()
 
 

@@ -19,7 +19,6 @@ refused before any work.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import time
 from collections.abc import Callable, Iterable, Iterator, Mapping
@@ -33,7 +32,7 @@ from nrtool.core.config import build_config, load_toml
 from nrtool.core.documents import StageTime
 from nrtool.core.frames import FrameStream
 from nrtool.core.geometry import SensorGeometry
-from nrtool.core.hashing import sha256_file
+from nrtool.core.hashing import sha256_tree
 from nrtool.core.seeding import stage_rng
 from nrtool.emulate import EMULATORS
 from nrtool.emulate.base import Emulator
@@ -54,7 +53,6 @@ __all__ = [
     "load_emulate_recipe",
     "open_frames",
     "resolve_recipe",
-    "source_digest",
 ]
 
 
@@ -195,17 +193,6 @@ def resolve_recipe(
     return key, recipe.params
 
 
-def source_digest(path: Path) -> str:
-    """sha256 of a file, or of a folder's files (relative name and content, sorted)."""
-    if path.is_file():
-        return sha256_file(path)
-    h = hashlib.sha256()
-    for p in sorted(q for q in path.rglob("*") if q.is_file()):
-        h.update(p.relative_to(path).as_posix().encode() + b"\0")
-        h.update(bytes.fromhex(sha256_file(p)))
-    return h.hexdigest()
-
-
 def open_frames(path: Path, fps: float | None = None, format: str | None = None) -> Recording:
     """Open any recording that has a frame stream (``fps`` applies to videos and image folders).
 
@@ -344,7 +331,7 @@ def emulate_file(
         stop_us = None if stop_s is None else t0 + round(stop_s * 1e6)
         if on_start is not None:
             on_start(info.count if start_s is None and stop_s is None else None)
-        digest = source_digest(src)
+        digest = sha256_tree(src)
         current: dict[str, FrameStream] = {}
 
         def feed() -> Iterator[FrameStream]:

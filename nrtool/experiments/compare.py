@@ -27,10 +27,12 @@ import numpy as np
 from nrtool import __version__
 from nrtool.core.atomic import atomic_path, write_atomic
 from nrtool.core.documents.compare import SUMMARY, CompareSummary
+from nrtool.core.documents.jsonio import finite_values
 from nrtool.core.events import EventArray
 from nrtool.core.frames import FrameStream
 from nrtool.core.geometry import SensorGeometry
-from nrtool.emulate.job import open_frames, source_digest
+from nrtool.core.hashing import sha256_tree
+from nrtool.emulate.job import open_frames
 from nrtool.errors import ConfigError, ReaderError, WriterError
 from nrtool.experiments.calibration import check_calibrate_mode
 from nrtool.experiments.compare_core import (
@@ -184,11 +186,11 @@ def compare_methods(
             with open_recording(rp, format=reference_format) as rref:
                 ref_events = _read_reference(rref, rp, t0, t1)
                 ref_info = {"path": str(rp), "format": rref.format, "source": "--reference"}
-            ref_info["sha256"] = source_digest(rp)
+            ref_info["sha256"] = sha256_tree(rp)
         elif rec.streams_of("events"):
             ref_events = _read_reference(rec, src, t0, t1)
             ref_info = {"path": str(src), "format": rec.format, "source": "input"}
-        input_info = {"path": str(src), "format": rec.format, "sha256": source_digest(src)}
+        input_info = {"path": str(src), "format": rec.format, "sha256": sha256_tree(src)}
     finally:
         rec.close()
     if ref_info is not None and ref_info["source"] == "input":
@@ -240,25 +242,13 @@ def result_files(out_dir: str | Path) -> list[Path]:
     return [d / name for name in RESULT_FILES]
 
 
-def _json_safe(obj: Any) -> Any:
-    if isinstance(obj, float):
-        return None if math.isnan(obj) or math.isinf(obj) else obj
-    if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, np.generic):
-        return _json_safe(obj.item())
-    return obj
-
-
 def summary_json(result: CompareResult) -> str:
     """``summary.json`` text (NaN → null, keys in insertion order), validated first.
 
     Raises:
         pydantic.ValidationError: the summary does not fit :class:`CompareSummary` (a bug).
     """
-    data = _json_safe(result.summary)
+    data = finite_values(result.summary)
     CompareSummary.model_validate(data)
     return json.dumps(data, indent=2, allow_nan=False) + "\n"
 

@@ -42,7 +42,6 @@ __all__ = [
     "run_offline_snn",
     "snn_metrics",
     "snn_run_config",
-    "snn_run_model",
     "snn_step_columns",
 ]
 
@@ -77,11 +76,6 @@ class SnnRunConfig(StageConfig):
 
     snn: SnnConfig = SnnConfig()
     decode: DecodeConfig = DecodeConfig()
-
-
-def snn_run_model() -> type[SnnRunConfig]:
-    """The root config of an offline run: ``snn.*`` and ``decode.*`` keys."""
-    return SnnRunConfig
 
 
 def snn_run_config(

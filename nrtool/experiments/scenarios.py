@@ -342,7 +342,7 @@ def grid_scenarios() -> tuple[Scenario, ...]:
     return tuple(out)
 
 
-def with_obstacles_away(spec: Any, distance_m: float = 3.0) -> Any:
+def with_obstacles_away(spec: TrialSpec, distance_m: float = 3.0) -> TrialSpec:
     """A trial spec with every obstacle (and its scripted path) moved ``distance_m`` in +x, +y.
 
     The background check: the camera then sees the scene without the obstacle, so what the SNN

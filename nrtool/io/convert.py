@@ -23,7 +23,7 @@ from nrtool.core.geometry import SensorGeometry
 from nrtool.core.units import US_PER_S
 from nrtool.errors import ReaderError, WriterError
 from nrtool.io._chunks import StreamStats
-from nrtool.io.base import Recording, StreamInfo, recording_start_us
+from nrtool.io.base import EventWriter, Recording, StreamInfo, recording_start_us
 
 __all__ = ["OUTPUT_SUFFIXES", "ConvertResult", "convert", "recording_start_us", "summarize"]
 
@@ -218,7 +218,8 @@ def _writer(
     rec: Recording,
     ev_info: StreamInfo | None,
     compression: str | None = None,
-) -> Any:
+) -> EventWriter:
+    """The writer of output format ``kind`` (each writer's module loads only when chosen)."""
     if kind == "hdf5":
         from nrtool.io.hdf5 import Hdf5EventWriter
 

@@ -16,8 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from nrtool import __version__
-from nrtool.core.hashing import short_digest
-from nrtool.emulate.job import source_digest
+from nrtool.core.hashing import sha256_tree, short_digest
 from nrtool.experiments.params import PARAMETER_SETS
 from nrtool.experiments.recipe.models import KIND_TABLES, Recipe
 from nrtool.experiments.recipe.sweep import flatten, parse_sweep_values
@@ -44,7 +43,7 @@ def canonical_json(obj: Any) -> str:
 
 @cache  # keyed by modification time and size: an edited input is hashed again
 def _digest_cached(path: str, mtime_ns: int, size: int) -> str:
-    return source_digest(Path(path))  # a folder: its files' names and digests, sorted
+    return sha256_tree(Path(path))  # a folder: its files' names and digests, sorted
 
 
 def input_digest(path: str | Path) -> str:

@@ -16,7 +16,7 @@ from nrtool.decode import DECODERS
 from nrtool.emulate import EMULATORS, make_emulator
 from nrtool.errors import ConfigError, RecipeError
 from nrtool.experiments.compare_core import harness_defaults
-from nrtool.experiments.offline_snn import snn_run_model
+from nrtool.experiments.offline_snn import SnnRunConfig
 from nrtool.experiments.params import load_params, resolve_params
 from nrtool.experiments.recipe.sweep import override_item
 
@@ -85,8 +85,7 @@ def validate_stage_params(
         resolve_params(params, items)
         return
     if kind == "snn":
-        # snn_run_model builds its class at run time: no static type for cfg
-        cfg: Any = build_config(snn_run_model(), _snn_decode(base), items)
+        cfg = build_config(SnnRunConfig, _snn_decode(base), items)
         DECODERS.get(cfg.decode.decoder)
         return
     if kind == "compare":
@@ -94,8 +93,8 @@ def validate_stage_params(
         return
     if kind == "methods":
         snn_items, per_method = split_methods_items(items)
-        cfg = build_config(snn_run_model(), _snn_decode(base), snn_items)
-        DECODERS.get(cfg.decode.decoder)
+        mcfg = build_config(SnnRunConfig, _snn_decode(base), snn_items)
+        DECODERS.get(mcfg.decode.decoder)
         validate_method_items(per_method, compare=False)
         return
     emu_base = {k: v for k, v in base.items() if k in ("method", "emulate")}
@@ -176,7 +175,7 @@ def compare_set_items(overrides: Sequence[str], methods: Sequence[str]) -> list[
 
 def methods_stage_config(
     params: str | None, overrides: Sequence[str]
-) -> tuple[Any, dict[str, list[str]]]:
+) -> tuple[SnnRunConfig, dict[str, list[str]]]:
     """The ``snn``/``decode`` config and the per-method emulator items of a run of kind ``methods``.
 
     The ``snn``/``decode`` config starts from the parameter set's values (as kind ``snn``);
@@ -186,17 +185,12 @@ def methods_stage_config(
         ``(config with .snn and .decode, {method: ["FIELD=VALUE", ...]})``.
     """
     snn_items, per_method = split_methods_items(overrides)
-    return build_config(snn_run_model(), _snn_decode(load_params(params)), snn_items), per_method
+    return build_config(SnnRunConfig, _snn_decode(load_params(params)), snn_items), per_method
 
 
-def snn_stage_config(params: str | None, overrides: Sequence[str]) -> Any:
-    """Build the ``snn``/``decode`` config of a run of kind ``snn``.
-
-    Returns:
-        An instance of :func:`nrtool.experiments.offline_snn.snn_run_model` (a class built at
-        run time, hence ``Any``) with ``.snn`` and ``.decode``.
-    """
-    return build_config(snn_run_model(), _snn_decode(load_params(params)), list(overrides))
+def snn_stage_config(params: str | None, overrides: Sequence[str]) -> SnnRunConfig:
+    """Build the ``snn``/``decode`` config of a run of kind ``snn`` (``.snn`` and ``.decode``)."""
+    return build_config(SnnRunConfig, _snn_decode(load_params(params)), list(overrides))
 
 
 def emulate_stage_config(

@@ -10,7 +10,7 @@ import pytest
 
 from nrtool.core.atomic import atomic_dir, atomic_path, partial_name, write_atomic
 from nrtool.core.config import apply_overrides, set_dotted
-from nrtool.core.hashing import sha256_bytes, sha256_file, short_digest
+from nrtool.core.hashing import sha256_bytes, sha256_file, sha256_tree, short_digest
 from nrtool.core.registry import Registry
 from nrtool.core.timing import Stopwatch, median_seconds
 from nrtool.errors import WriterError
@@ -63,6 +63,22 @@ def test_hashing_matches_hashlib(tmp_path: Path) -> None:
     assert sha256_file(p) == hashlib.sha256(data).hexdigest()
     assert sha256_bytes("é") == hashlib.sha256("é".encode()).hexdigest()
     assert short_digest(b"x", 8) == hashlib.sha256(b"x").hexdigest()[:8]
+
+
+def test_tree_digest_names_and_contents_not_location(tmp_path: Path) -> None:
+    a, b = tmp_path / "a", tmp_path / "b"
+    for root, order in ((a, ("x.png", "sub/y.png")), (b, ("sub/y.png", "x.png"))):
+        for name in order:  # created in another order: the digest must not care
+            (root / name).parent.mkdir(parents=True, exist_ok=True)
+            (root / name).write_bytes(name.encode())
+    assert sha256_tree(a) == sha256_tree(b)
+    want = hashlib.sha256()
+    for name in ("sub/y.png", "x.png"):
+        want.update(name.encode() + b"\0" + hashlib.sha256(name.encode()).digest())
+    assert sha256_tree(a) == want.hexdigest()
+    (b / "x.png").write_bytes(b"changed")
+    assert sha256_tree(a) != sha256_tree(b)
+    assert sha256_tree(a / "x.png") == sha256_file(a / "x.png")
 
 
 def test_median_seconds_and_stopwatch() -> None:

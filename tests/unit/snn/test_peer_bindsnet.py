@@ -177,10 +177,11 @@ def test_peer_rows_have_the_required_keys_and_identical_spikes() -> None:
 def test_bench_snn_json_without_bindsnet(
     cli: Any, no_bindsnet: None, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import nrtool.snn.bench as backend_bench
+    import nrtool.experiments.bench_snn as bench_snn
 
-    # The backend rows take ~15 s; their columns are checked by the slow test below.
-    monkeypatch.setattr(backend_bench, "run", lambda quick=False: [{"backend": "numba"}])
+    # The backend rows take ~15 s; their columns are checked by the slow test below. Patched
+    # where the peer bench looks them up (it imports nrtool.snn.bench.run as backend_rows).
+    monkeypatch.setattr(bench_snn, "backend_rows", lambda quick=False: [{"backend": "numba"}])
     code, out, _ = cli(["bench", "snn", "--quick", "--json"])
     assert code == 0
     rows = [json.loads(line) for line in out.splitlines() if line.strip()]
