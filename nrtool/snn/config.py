@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from nrtool.core.config import StageConfig
 
@@ -23,7 +23,9 @@ __all__ = [
 ]
 
 PoissonMode = Literal["bindsnet", "bernoulli"]
-BackendName = Literal["auto", "numba", "torch", "numpy"]
+#: ``auto`` or a name of :data:`nrtool.snn.backends.BACKENDS` (built-ins: numba, torch, numpy;
+#: plugins through the ``nrtool.snn_backends`` entry points), checked when a config is built
+BackendName = str
 
 
 class LayerConfig(StageConfig):
@@ -104,7 +106,8 @@ class SnnConfig(StageConfig):
         neuron: LIF constants.
         reset_between_frames: reset v, refractory counters and last spikes before each
             presentation (spec §6.4, A11; default False: state carries over).
-        backend: ``auto`` picks numba on the CPU and torch on CUDA.
+        backend: ``auto`` picks numba on the CPU and torch on CUDA; otherwise a name of
+            :data:`nrtool.snn.backends.BACKENDS` (a plugin's included), case-insensitive.
         device: torch device (``cpu`` or ``cuda``); numba and numpy always run on the CPU.
         record_v: monitor membrane potentials at every step.
         record_rasters: monitor spike rasters of every non-input layer (the output raster is
@@ -130,6 +133,22 @@ class SnnConfig(StageConfig):
     device: str = "cpu"
     record_v: bool = False
     record_rasters: bool = True
+
+    @field_validator("backend")
+    @classmethod
+    def _known_backend(cls, value: str) -> str:
+        name = value.strip().lower()
+        if name == "auto":
+            return name
+        # the registry module loads numba: imported only when a backend is named
+        from nrtool.snn.backends import BACKENDS
+
+        if name not in BACKENDS:
+            msg = (
+                f"unknown backend {value!r}; expected auto or one of {', '.join(BACKENDS.names())}"
+            )
+            raise ValueError(msg)
+        return name
 
     @model_validator(mode="after")
     def _check(self) -> SnnConfig:
