@@ -23,7 +23,7 @@ from typing import IO, Annotated
 import typer
 
 from nrtool import __version__
-from nrtool.cli import bench, compare, emulate, ingest, report, run, sim, snn
+from nrtool.cli import bench, compare, emulate, ingest, report, run, sim, snn, tune
 from nrtool.cli._options import print_error
 from nrtool.errors import NrtoolError
 
@@ -70,7 +70,7 @@ def _root(
 
 def _register() -> None:
     # Each command group lives in its own module and adds itself here.
-    for mod in (emulate, compare, ingest, snn, sim, run, report, bench):
+    for mod in (emulate, compare, ingest, snn, sim, run, tune, report, bench):
         mod.register(app)
 
 

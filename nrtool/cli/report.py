@@ -338,8 +338,9 @@ def paper_cmd(
     """The paper's tables beside the paper's values: index.html, tables.md/.tex, results.json.
 
     Each table comes from the runs of recipe paper-<id> (or paper-<id>_quick): testing,
-    methods_s30, decoding_s25, seeds_s31, compute_times, real_vs_emulated, methods_offline and
-    unseen_grid; a table without runs is listed as not run. Success rates carry Wilson 95 %
+    methods_s30, decoding_s25, seeds_s31, compute_times, real_vs_emulated (and its θ calibration,
+    real_calibration), methods_offline, unseen_grid and real (R1-R4); a table without runs is
+    listed as not run. Success rates carry Wilson 95 %
     intervals, means percentile-bootstrap ones (seeded: the same runs give the same report),
     and every paper cell a verdict. Existing report files in the folder are replaced only with
     --force.

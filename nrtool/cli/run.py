@@ -14,6 +14,8 @@ from nrtool.cli._paths import Out, check_paths
 from nrtool.errors import NrtoolError
 
 if TYPE_CHECKING:
+    from collections.abc import Sized
+
     from nrtool.experiments.recipe import RunSpec
     from nrtool.experiments.runner import RecipePlan, RecipeResult
 
@@ -243,7 +245,12 @@ def validate_cmd(
     check_paths({"RECIPE": recipe}, [], force=None)
 
     rec = load_recipe(recipe, set_ or [], quick=quick)
-    runs = expand_recipe(rec)
+    if rec.kind == "tune":  # a study, not runs: validated by its planner; "runs" = candidates
+        from nrtool.experiments.tune_plan import plan_tune
+
+        runs: Sized = range(plan_tune(rec).options.n_trials)
+    else:
+        runs = expand_recipe(rec)
     if as_json:
         echo_json({
             "recipe": str(recipe), "name": rec.name, "kind": rec.kind, "runs": len(runs),

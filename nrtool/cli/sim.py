@@ -54,18 +54,19 @@ def scenarios(
         Path | None, typer.Option("--scenarios-file", help="TOML file with [[scenario]] tables.")
     ] = None,
 ) -> None:
-    """List the paper's scenarios 0-31 (with roles), custom ones and the task variables."""
+    """List the paper's scenarios 0-31 and R1-R4 (with roles), custom ones and task variables."""
     from nrtool.experiments.scenarios import (
         grid_scenarios,
         load_scenarios_toml,
         paper_scenarios,
+        real_scenarios,
         task_variables,
     )
 
     check_paths({"--scenarios-file": scenarios_file}, [], force=None)
 
     custom = load_scenarios_toml(scenarios_file) if scenarios_file else ()
-    items = [*paper_scenarios(), *custom, *(grid_scenarios() if grid else ())]
+    items = [*paper_scenarios(), *real_scenarios(), *custom, *(grid_scenarios() if grid else ())]
     if as_json:
         doc = {
             "task_variables": task_variables(),
@@ -95,7 +96,7 @@ def scenarios(
 def replay_trial(
     output: Annotated[Path, typer.Option("-o", "--output", help="Output directory.")],
     scenario: Annotated[
-        str | None, typer.Option("--scenario", help="Paper id 0-31, grid id or custom id.")
+        str | None, typer.Option("--scenario", help="Paper id 0-31 or R1-R4, grid id or custom id.")
     ] = None,
     feedback: Annotated[
         str,

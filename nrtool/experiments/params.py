@@ -8,8 +8,11 @@ A parameter set is a nested mapping with the same keys as ``--set``: the top-lev
 
 The values live in one place only: each registered name is the file ``recipes/NAME.toml`` of
 the checkout (:data:`RECIPES_DIR`), read on first use and cached (:data:`PARAMETER_SET_FILES`
-maps names to files; ``default`` is an older name of ``spec-defaults``). This module holds the
-registry, the loading, validation and lookup, never a value.
+maps names to files; ``default`` is an older name of ``spec-defaults``). A set registered by
+``nrtool tune`` needs no entry there: every ``recipes/*.toml`` with a ``[provenance]`` table
+whose ``tool`` is ``"nrtool tune"`` is registered under its file stem
+(:func:`registered_sets`; the table itself is not a parameter). This module holds the registry,
+the loading, validation and lookup, never a value.
 
 ``default`` is the spec's defaults (``algorithms.md`` §11). ``tuned_task1`` is the set tuned on
 the **tuning** scenarios 1–3 only (as the paper did), ``recipes/tuned_task1.toml``; how it was
@@ -42,6 +45,8 @@ becomes the default only after the fidelity protocol has validated it):
 from __future__ import annotations
 
 import copy
+import re
+import tomllib
 from collections.abc import Iterable, Iterator, Mapping
 from functools import cache
 from pathlib import Path
@@ -58,9 +63,11 @@ __all__ = [
     "PARAMETER_SETS",
     "PARAMETER_SET_FILES",
     "RECIPES_DIR",
+    "TUNE_TOOL",
     "ResolvedParams",
     "load_params",
     "parameter_set_path",
+    "registered_sets",
     "resolve_params",
     "validate_parameter_sets",
 ]
@@ -84,21 +91,63 @@ PARAMETER_SET_FILES: dict[str, str] = {
 }
 
 
+#: The ``[provenance] tool`` of the sets that ``nrtool tune`` registers (module docstring).
+TUNE_TOOL = "nrtool tune"
+#: The table that marks a tuned set (and is not a parameter).
+_PROVENANCE = "provenance"
+_PROVENANCE_RE = re.compile(r"^\s*\[\s*provenance\s*\]", re.MULTILINE)
+
+
+@cache  # keyed by the folder's modification time: a newly registered set changes it
+def _tuned_sets(directory: str, mtime_ns: int) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for p in sorted(Path(directory).glob("*.toml")):
+        try:
+            text = p.read_text(encoding="utf-8", errors="replace")
+            if not _PROVENANCE_RE.search(text):
+                continue  # most files: no TOML parse
+            prov = tomllib.loads(text).get(_PROVENANCE)
+        except (OSError, tomllib.TOMLDecodeError):
+            continue  # not a set; parameter_set_path reports a broken one by name
+        if isinstance(prov, Mapping) and prov.get("tool") == TUNE_TOOL:
+            out[p.stem] = p.stem
+    return out
+
+
+def registered_sets() -> dict[str, str]:
+    """Registered names → file stems: :data:`PARAMETER_SET_FILES`, then the tuned sets.
+
+    A tuned set is a ``RECIPES_DIR/*.toml`` with ``[provenance] tool = "nrtool tune"``
+    (module docstring); it never replaces a name of :data:`PARAMETER_SET_FILES`.
+    """
+    try:
+        mtime = RECIPES_DIR.stat().st_mtime_ns
+    except OSError:
+        return dict(PARAMETER_SET_FILES)
+    tuned = _tuned_sets(str(RECIPES_DIR), mtime)
+    return {
+        **PARAMETER_SET_FILES,
+        **{k: v for k, v in tuned.items() if k not in PARAMETER_SET_FILES},
+    }
+
+
 def parameter_set_path(name: str) -> Path:
     """The TOML file of the registered set ``name`` (``recipes/<stem>.toml``).
 
     Raises:
         ConfigError: ``name`` is not registered.
     """
-    stem = PARAMETER_SET_FILES.get(name)
+    sets = registered_sets()
+    stem = sets.get(name)
     if stem is None:
-        names = ", ".join(sorted(PARAMETER_SET_FILES))
+        names = ", ".join(sorted(sets))
         msg = f"--params {name!r}: not a parameter set ({names})"
         raise ConfigError(msg)
     return RECIPES_DIR / f"{stem}.toml"
 
 
-@cache  # a recipe looks its set up once per run; the files never change while nrtool runs
+@cache  # a recipe looks its set up once per run; a set file is written (nrtool tune) only
+# under a name that no earlier lookup of this process found
 def _read_set(name: str) -> dict[str, Any]:
     path = parameter_set_path(name)
     if not path.is_file():
@@ -107,26 +156,28 @@ def _read_set(name: str) -> dict[str, Any]:
             "the recipes/ folder of an nrtool checkout)"
         )
         raise ConfigError(msg)
-    return load_toml(path)  # keys and values: validated by resolve_params
+    data = load_toml(path)  # keys and values: validated by resolve_params
+    data.pop(_PROVENANCE, None)
+    return data
 
 
 class _ParameterSets(Mapping[str, dict[str, Any]]):
     """Read-only view of the registered sets; each lookup returns a fresh deep copy."""
 
     def __getitem__(self, name: str) -> dict[str, Any]:
-        if name not in PARAMETER_SET_FILES:
+        if name not in registered_sets():
             raise KeyError(name)
         return copy.deepcopy(_read_set(name))
 
     def __iter__(self) -> Iterator[str]:
-        return iter(PARAMETER_SET_FILES)
+        return iter(registered_sets())
 
     def __len__(self) -> int:
-        return len(PARAMETER_SET_FILES)
+        return len(registered_sets())
 
     def __contains__(self, name: object) -> bool:
-        # a name test reads no file (recipes ask it for every params value)
-        return name in PARAMETER_SET_FILES
+        # a name test reads no file while the folder is unchanged (recipes ask it often)
+        return name in PARAMETER_SET_FILES or name in registered_sets()
 
 
 #: Named parameter sets (nested, ``--set`` key layout), read from :data:`RECIPES_DIR`.

@@ -1,4 +1,4 @@
-"""Scenario registry: the paper's scenarios 0–31, the 416-scenario grid, TOML-defined scenarios.
+"""Scenario registry: the paper's scenarios 0–31 and R1–R4, the 416-scenario grid, TOML ones.
 
 A *scenario* is a task instance with one value per task variable (the paper's Table "task
 variables"): Task 1 background × obstacle type × colour (64), Task 2 also × speed (192),
@@ -7,6 +7,13 @@ Task 4 background (no Office) × type × colour × speed (144) — 416 in all. A
 0–31 keep their ids and roles (pre-tuning, tuning, validation, testing). Two of them are outside
 the grid as printed in the paper: 0 (the "cracker box" pre-tuning object) and 8 (Task 4 in the
 Office, a background the table does not list for Task 4).
+
+The paper's real-robot scenarios R1–R4 (its table "List of real robot experiment task
+scenarios", role ``real``) are simulated in the lab scenes of :mod:`nrtool.sim.lab`: R1 Task 1,
+Lab Background 1, wooden block (on a stand: "the object in Task 1 was suspended but is now
+placed on a surface"); R2–R4 Task 2, Lab Background 2, with a hand, a metal bar and the wooden
+block. They use the Task 1 and Task 2 geometry below unchanged. The paper moved the real Task 2
+obstacles by hand and prints no speed; nrtool uses the medium speed (0.17 m/s).
 
 Every scenario resolves to a :class:`nrtool.sim.loop.TrialSpec` through
 :meth:`Scenario.trial_spec`. The geometry (task frame: x toward the goal, the arm starts at
@@ -45,7 +52,7 @@ from pydantic import Field, ValidationError, model_validator
 
 from nrtool.core.config import StageConfig, load_toml
 from nrtool.errors import ConfigError
-from nrtool.plan.motion import simulate_offline
+from nrtool.plan.motion import MotionConfig, simulate_offline
 
 if TYPE_CHECKING:
     from nrtool.sim.loop import TrialSpec
@@ -55,6 +62,7 @@ __all__ = [
     "COLORS",
     "OBSTACLE_TYPES",
     "PAPER_SCENARIOS",
+    "REAL_SCENARIOS",
     "SPEEDS",
     "Geometry",
     "Role",
@@ -64,15 +72,18 @@ __all__ = [
     "iter_scenarios",
     "load_scenarios_toml",
     "paper_scenarios",
+    "real_scenarios",
     "task_variables",
     "unseen_grid_draw",
     "with_obstacles_away",
 ]
 
-Role = Literal["pre-tuning", "tuning", "validation", "testing", "grid", "custom"]
-BackgroundName = Literal["empty", "office", "store", "kitchen"]
-ObstacleType = Literal["box", "buckyball", "spiky_sphere", "rock", "cracker_box"]
-ColorName = Literal["white", "red", "yellow_black", "brick", "cracker"]
+Role = Literal["pre-tuning", "tuning", "validation", "testing", "real", "grid", "custom"]
+BackgroundName = Literal["empty", "office", "store", "kitchen", "lab1", "lab2"]
+ObstacleType = Literal[
+    "box", "buckyball", "spiky_sphere", "rock", "cracker_box", "wooden_block", "hand", "metal_bar"
+]
+ColorName = Literal["white", "red", "yellow_black", "brick", "cracker", "wood", "skin", "metal"]
 SpeedName = Literal["low", "medium", "high"]
 
 SPEEDS: dict[str, float] = {"low": 0.09, "medium": 0.17, "high": 0.36}  # m/s (paper)
@@ -95,6 +106,9 @@ class Geometry(StageConfig):
     obstacle_ahead: float = Field(0.38, description="Task 1: obstacle centre ahead of start [m]")
     obstacle_offset: tuple[float, float] = Field(
         (0.02, 0.01), description="(left, up) offset of the obstacle from the path [m]"
+    )
+    obstacle_stand: bool = Field(
+        False, description="Task 1: the obstacle stands on a visual-only stand (real R1)"
     )
     cross_ahead: float = Field(0.40, description="Task 2: crossing point ahead of start [m]")
     cross_end: float = Field(
@@ -163,8 +177,15 @@ class Scenario(StageConfig):
             parts.append(f"{self.speed} speed")
         return ", ".join(parts)
 
-    def trial_spec(self) -> TrialSpec:
-        """Resolve to a :class:`nrtool.sim.loop.TrialSpec` (imports pybullet lazily)."""
+    def trial_spec(self, motion: MotionConfig | None = None) -> TrialSpec:
+        """Resolve to a :class:`nrtool.sim.loop.TrialSpec` (imports pybullet lazily).
+
+        Args:
+            motion: the motion parameters the trial runs with. A Task 2 obstacle is timed to
+                cross the path when the baseline arm gets there, and how fast the arm gets
+                there depends on them (``paper-real``'s PID gains reach the crossing in 1.95 s,
+                ``paper-sim``'s in 3.55 s); None: the defaults.
+        """
         # nrtool.sim imports pybullet: kept out of ``import nrtool.experiments`` (cold start)
         from nrtool.sim.loop import TrialSpec
         from nrtool.sim.scenes import ObstacleMotionSpec, ObstacleSpec, SceneSpec, TableSpec
@@ -180,9 +201,11 @@ class Scenario(StageConfig):
         goal = (sx + g.reach, sy, sz)
         if self.task == 1:
             dy, dz = g.obstacle_offset
-            ob = ObstacleSpec(**obst, position=(sx + g.obstacle_ahead, sy + dy, sz + dz))
+            ob = ObstacleSpec(
+                **obst, position=(sx + g.obstacle_ahead, sy + dy, sz + dz), stand=g.obstacle_stand
+            )
         elif self.task == 2:
-            t_cross = _baseline_arrival_s(g.start, goal, g.cross_ahead)
+            t_cross = _baseline_arrival_s(g.start, goal, g.cross_ahead, motion)
             v = SPEEDS[self.speed or "medium"]
             x = sx + g.cross_ahead
             a = math.radians(g.cross_angle_deg)
@@ -234,12 +257,15 @@ class Scenario(StageConfig):
 
 @functools.lru_cache(maxsize=64)
 def _baseline_arrival_s(
-    start: tuple[float, float, float], goal: tuple[float, float, float], ahead: float
+    start: tuple[float, float, float],
+    goal: tuple[float, float, float],
+    ahead: float,
+    motion: MotionConfig | None = None,
 ) -> float:
     """Time at which the offline baseline EE first gets ``ahead`` metres along +x [s]."""
     import numpy as np
 
-    tr = simulate_offline(start, goal)
+    tr = simulate_offline(start, goal, motion)
     progress = tr.y[:, 0] - start[0]
     idx = int(np.argmax(progress >= ahead)) if bool(np.any(progress >= ahead)) else len(tr) - 1
     return float(tr.t[idx])
@@ -309,6 +335,29 @@ def paper_scenarios() -> tuple[Scenario, ...]:
             speed=speed,
             role=_paper_role(int(sid)),
         )
+        out.append(sc.model_copy(update={"description": sc.label()}))
+    return tuple(out)
+
+
+#: The paper's real-robot scenarios: id, task, background, obstacle, colour, speed.
+REAL_SCENARIOS: tuple[_P, ...] = (
+    ("R1", 1, "lab1", "wooden_block", "wood", None),
+    ("R2", 2, "lab2", "hand", "skin", "medium"),
+    ("R3", 2, "lab2", "metal_bar", "metal", "medium"),
+    ("R4", 2, "lab2", "wooden_block", "wood", "medium"),
+)
+
+
+@functools.lru_cache(maxsize=1)
+def real_scenarios() -> tuple[Scenario, ...]:
+    """The paper's real-robot scenarios R1–R4 (role ``real``), simulated in the lab scenes."""
+    out = []
+    for sid, task, bg, ob, col, speed in REAL_SCENARIOS:
+        geometry = Geometry(obstacle_stand=task == 1)
+        sc = Scenario(
+            id=sid, task=task, background=bg, obstacle=ob, color=col, speed=speed, role="real",
+            geometry=geometry,
+        )  # fmt: skip
         out.append(sc.model_copy(update={"description": sc.label()}))
     return tuple(out)
 
@@ -414,10 +463,12 @@ def task_variables() -> dict[str, Any]:
     }
 
 
-def iter_scenarios(kind: Literal["paper", "grid", "all"] = "all") -> Iterator[Scenario]:
-    """Paper scenarios, grid scenarios, or both (paper first)."""
+def iter_scenarios(kind: Literal["paper", "real", "grid", "all"] = "all") -> Iterator[Scenario]:
+    """Paper scenarios 0–31, the real ones R1–R4, grid scenarios, or all (in that order)."""
     if kind in ("paper", "all"):
         yield from paper_scenarios()
+    if kind in ("real", "all"):
+        yield from real_scenarios()
     if kind in ("grid", "all"):
         yield from grid_scenarios()
 
@@ -460,22 +511,23 @@ def load_scenarios_toml(path: str | Path) -> tuple[Scenario, ...]:
 
 
 def get_scenario(key: str, extra: tuple[Scenario, ...] = ()) -> Scenario:
-    """Look a scenario up by id: paper number ("12"), grid id ("t1-empty-box-red") or custom.
+    """Look a scenario up by id: paper number ("12"), real ("R1"), grid id or custom.
 
     Raises:
         ConfigError: unknown id (the message suggests close matches).
     """
     k = key.strip().lower()
-    for sc in (*extra, *paper_scenarios(), *grid_scenarios()):
+    everything = (*extra, *paper_scenarios(), *real_scenarios(), *grid_scenarios())
+    for sc in everything:
         if sc.id.lower() == k:
             return sc
     import difflib
 
-    known = [s.id for s in (*extra, *paper_scenarios(), *grid_scenarios())]
-    close = difflib.get_close_matches(k, known, n=3, cutoff=0.6)
+    known = {s.id.lower(): s.id for s in everything}  # matched as the lookup is: any case
+    close = [known[c] for c in difflib.get_close_matches(k, list(known), n=3, cutoff=0.6)]
     hint = f" Did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
     msg = (
-        f"--scenario {key!r}: unknown scenario; use a paper id 0-31, a grid id such as "
+        f"--scenario {key!r}: unknown scenario; use a paper id 0-31 or R1-R4, a grid id such as "
         f"'t1-empty-box-red', or a custom id from --scenarios-file.{hint}"
     )
     raise ConfigError(msg)

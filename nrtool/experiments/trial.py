@@ -156,7 +156,7 @@ def build_trial(
     if name in _BUILTIN_PERCEPTION:
         opts = {"config": resolved.feedback, "record": record}
     fb = FEEDBACKS.get(feedback)(seed, opts)
-    spec = scenario.trial_spec()
+    spec = scenario.trial_spec(motion=resolved.loop.motion)
     if obstacles_away:
         spec = with_obstacles_away(spec)
     return TrialSetup(scenario, spec, resolved.loop, fb, feedback, resolved, seed)

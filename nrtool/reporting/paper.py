@@ -20,14 +20,20 @@ id                        kind       rows
 ``real_vs_emulated``      compare    input × method × calibration
 ``methods_offline``       methods    input × method
 ``unseen_grid``           trials     scenario × variant; task rows ``T1`` … ``T4`` and ``all``
+``real``                  trials     scenario (``R1`` … ``R4``) × variant (``baseline``,
+                                     ``snn``); task rows ``T1``, ``T2`` and ``all`` (the
+                                     paper's single baseline batch and its "Task Average")
+``real_calibration``      (derived)  input: M1's default and rate-calibrated θ, from the
+                                     ``real_vs_emulated`` runs; an ``all (median)`` row
 ========================  =========  ========================================================
 
 A recipe directory is a folder whose ``manifest.json`` has scope ``recipe``; runs given without
 one are grouped by recipe name and hash. When several recipe directories map to one id, the one
 with the most finished runs is used (ties: a full recipe before a ``_quick`` one, then the path)
-and a :class:`PaperReportWarning` names the others. A table without runs is "not run": an empty
-row list, never an error and never invented numbers. Runs of other recipes are ignored (one
-warning).
+and a :class:`PaperReportWarning` names the others. A derived table (``real_calibration``) has
+no recipe of its own: it is made from the runs chosen for its source table. A table without
+runs is "not run": an empty row list, never an error and never invented numbers. Runs of other
+recipes are ignored (one warning).
 
 Statistics:
 
@@ -69,9 +75,15 @@ Trial rows: ``scenario``, ``task``, ``variant``, ``n``, ``k``, ``S``, ``S_ci`` (
 mean, ``<m>_std``, ``<m>_ci``, ``paper_<m>``, ``<m>_verdict``; ``timeouts``, ``paper_source``.
 Compute rows: ``stage``, ``label``, ``condition``, ``column``, ``runs``, ``calls``, ``mean_s``,
 ``std_s``, ``mean_ci``, ``paper_mean_s``, ``paper_std_s``, ``verdict``, ``ratio_to_paper``.
+The ``real`` rows also carry ``acc_x``, ``acc_y``, ``acc_z`` (mean over trials of each trial's
+mean |ÿ| per axis [m/s²], the paper's safety proxy, with ``_std``, ``_ci``; no paper values).
 Compare rows: ``input``, ``method``, ``calibrate``, ``n`` and the agreement metrics; methods
 rows: ``input``, ``method``, ``n`` and the means; both with ``paper`` None and verdict
-``no paper value``. Floats that are not finite are written as null.
+``no paper value``. Calibration rows: ``input``, ``method``, ``theta_default``,
+``theta_calibrated``, ``theta_ratio``, ``count_ratio_default``, ``count_ratio_calibrated``,
+``real_n_events``, ``paper_theta_sim`` (28), ``paper_theta_real`` (45), ``paper_theta_ratio``,
+``verdict`` (calibrated θ vs 45), ``paper_source``. Floats that are not finite are written as
+null.
 
 Modules: :mod:`~nrtool.reporting.paper_model` (ids, titles, the report object),
 :mod:`~nrtool.reporting.paper_sources` (which runs make which table),
@@ -104,6 +116,7 @@ from nrtool.reporting.html import render_page
 from nrtool.reporting.paper_display import display_tables, to_latex, to_markdown
 from nrtool.reporting.paper_figures import figure_specs
 from nrtool.reporting.paper_model import (
+    DERIVED_TABLES,
     HONEST_PROTOCOL,
     N_BOOT,
     REPORT_FORMAT,
@@ -173,7 +186,8 @@ def build_paper_report(
     figures: list[FigureSpec] = []
     table_meta: dict[str, dict[str, Any]] = {}
     for tid in TABLE_IDS:
-        key = chosen[tid]
+        derived = tid in DERIVED_TABLES
+        key = chosen[DERIVED_TABLES.get(tid, tid)]
         kind = TABLE_KINDS[tid]
         meta: dict[str, Any] = {"title": TABLE_TITLES[tid], "kind": kind}
         sub = df[df["_source"] == key] if key is not None else df.iloc[0:0]
@@ -188,7 +202,7 @@ def build_paper_report(
         meta["status"] = "ok" if rows else "not run"
         meta["runs"] = len(sub)
         meta["recipe_dirs"] = [sources[key].to_json()] if key is not None and rows else []
-        meta["ignored"] = [sources[k].to_json() for k in ignored[tid]]
+        meta["ignored"] = [] if derived else [sources[k].to_json() for k in ignored[tid]]
         if key is not None and not rows and len(sub):
             report_warning(f"table {tid}: {len(sub)} runs but no rows (metrics missing)", notes)
         tables[tid] = rows

@@ -13,7 +13,13 @@ from pathlib import Path
 from typing import Any
 
 from nrtool.reporting.paper_model import HONEST_PROTOCOL, TABLE_IDS, TABLE_TITLES, PaperReport
-from nrtool.reporting.paper_tables import COMPARE_METRICS, OFFLINE_METRICS, TRIAL_MEANS
+from nrtool.reporting.paper_tables import (
+    COMPARE_METRICS,
+    EXTRA_MEANS,
+    OFFLINE_METRICS,
+    POOLED_TABLES,
+    TRIAL_MEANS,
+)
 from nrtool.reporting.paper_values import paper_value
 
 __all__ = [
@@ -95,7 +101,8 @@ def _paper_cell(p: Any, verdict_text: str, digits: int, std: Any = None) -> Cell
 
 
 def _trial_display(tid: str, rows: list[dict[str, Any]]) -> DisplayTable:
-    metrics = [("S", 1, "S [%]")] + [(m, d, f"{m} [{u}]" if u else m) for m, d, u in TRIAL_MEANS]
+    means = [*TRIAL_MEANS, *((key, d, u) for key, _, d, u in EXTRA_MEANS.get(tid, ()))]
+    metrics = [("S", 1, "S [%]")] + [(m, d, f"{m} [{u}]" if u else m) for m, d, u in means]
     with_paper = [m for m, _, _ in metrics if any(r.get(f"paper_{m}") is not None for r in rows)]
     headers = ["scenario", "variant", "n"]
     for m, _, h in metrics:
@@ -130,8 +137,15 @@ def _trial_display(tid: str, rows: list[dict[str, Any]]) -> DisplayTable:
         )
     if not with_paper and rows:
         notes.append("The paper has no values for this table (verdict 'no paper value').")
-    if tid in ("testing", "unseen_grid"):
+    if tid in POOLED_TABLES:
         notes.append("T1-T4: task averages, pooled over the task's trials; all: every scenario.")
+    if tid == "real":
+        notes.append(
+            "The paper pools its baseline trials of all scenarios into one batch (row all / "
+            "baseline); its 'Task Average' is row all / snn. acc_x, acc_y, acc_z: mean over "
+            "trials of each trial's mean |acceleration| per axis (the paper shows them only as "
+            "distributions)."
+        )
     return _display(tid, rows, headers, body, notes)
 
 
@@ -239,6 +253,47 @@ def _methods_display(rows: list[dict[str, Any]]) -> DisplayTable:
     return _display("methods_offline", rows, headers, body, notes)
 
 
+def _calibration_display(rows: list[dict[str, Any]]) -> DisplayTable:
+    headers = (
+        "input",
+        "method",
+        "θ default",
+        "count ratio at default",
+        "θ rate-calibrated",
+        "count ratio calibrated",
+        "θ calibrated / default",
+        "real events",
+        "paper θ sim → real",
+        "paper θ real / sim",
+    )
+    body = [
+        (
+            Cell(_short_input(r["input"])),
+            Cell(str(r["method"])),
+            Cell(_f(r["theta_default"], 0)),
+            Cell(_f(r["count_ratio_default"], 3)),
+            Cell(_f(r["theta_calibrated"], 0)),
+            Cell(_f(r["count_ratio_calibrated"], 3)),
+            Cell(_f(r["theta_ratio"], 2)),
+            Cell(_f(r["real_n_events"], 0)),
+            Cell(
+                f"{_f(r['paper_theta_sim'], 0)} → {_f(r['paper_theta_real'], 0)} ({r['verdict']})",
+                r["verdict"],
+            ),
+            Cell(_f(r["paper_theta_ratio"], 2)),
+        )
+        for r in rows
+    ]
+    notes = (
+        "θ of M1 in grey levels. θ rate-calibrated: compare-methods --calibrate rate, the θ "
+        "whose emulated event count on the recording's frames is closest to the sensor's own "
+        "events (bisection on integers, a point value); count ratio: emulated / sensor events. "
+        "The paper raised θ from 28 (simulation) to 45 for its real camera; the verdict "
+        "compares the calibrated θ with 45.",
+    )
+    return _display("real_calibration", rows, headers, body, notes)
+
+
 def display_tables(report: PaperReport) -> list[DisplayTable]:
     """Every table of :data:`TABLE_IDS` in display form (a not-run table has no rows)."""
     out: list[DisplayTable] = []
@@ -251,6 +306,8 @@ def display_tables(report: PaperReport) -> list[DisplayTable]:
             out.append(_compare_display(rows))
         elif tid == "methods_offline":
             out.append(_methods_display(rows))
+        elif tid == "real_calibration":
+            out.append(_calibration_display(rows))
         else:
             out.append(_trial_display(tid, rows))
     return out

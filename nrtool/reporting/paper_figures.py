@@ -77,6 +77,8 @@ def _trial_figures(
                 ),
             )
         )
+    elif table == "real":
+        specs += _real_figures(per_sc, pooled)
     elif table == "unseen_grid":
         specs.append(
             FigureSpec(
@@ -119,6 +121,41 @@ def _trial_figures(
             )
         )
     return specs
+
+
+def _real_figures(per_sc: list[dict[str, Any]], pooled: list[dict[str, Any]]) -> list[FigureSpec]:
+    """The real table's figures: S, T and l_Y, and the per-axis accelerations (paper's safety)."""
+    # as the paper's table and figure: the module per scenario and pooled, one baseline batch
+    by_sc = [r for r in per_sc if r["variant"] == "snn"]
+    by_sc += [r for r in pooled if r["scenario"] == "all"]
+    axes = tuple((f"acc_{ax}", f"mean |ÿ_{ax}| [m/s²]") for ax in "xyz")
+    return [
+        FigureSpec(
+            "real",
+            "real_metrics.png",
+            "R1-R4 with SNN feedback and the pooled baseline ('all'): S (Wilson 95 % CI), T "
+            "and l_Y (bootstrap 95 % CI), with the paper's values",
+            lambda: paper_metric_panels(
+                by_sc,
+                (("S", "S [%]"), ("T", "T [s]"), ("l_Y", "l_Y [m]")),
+                x_key="scenario",
+                series_key="variant",
+            ),
+        ),
+        FigureSpec(
+            "real",
+            "real_accelerations.png",
+            "Mean |acceleration| per axis (per-trial mean, bootstrap 95 % CI of the mean over "
+            "trials): baseline vs module per scenario; the paper shows these only as "
+            "distributions",
+            lambda: paper_metric_panels(
+                per_sc + [r for r in pooled if r["scenario"] == "all"],
+                axes,
+                x_key="scenario",
+                series_key="variant",
+            ),
+        ),
+    ]
 
 
 def _trajectory_spec(
@@ -277,6 +314,8 @@ def figure_specs(
         return _copied_figures(tid, sub, _compare_figure_names)
     if tid == "methods_offline":
         return _copied_figures(tid, sub, _methods_figure_names)
+    if tid == "real_calibration":  # its numbers are in the table; the figures are the compare's
+        return specs
     specs += _trial_figures(tid, rows)
     if tid == "testing" and read_trajectory is not None:
         spec = _trajectory_spec(sub, read_trajectory, notes)

@@ -20,6 +20,7 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 __all__ = [
+    "DERIVED_TABLES",
     "HONEST_PROTOCOL",
     "N_BOOT",
     "REPORT_FORMAT",
@@ -43,7 +44,12 @@ TABLE_IDS: tuple[str, ...] = (
     "real_vs_emulated",
     "methods_offline",
     "unseen_grid",
+    "real",
+    "real_calibration",
 )
+
+#: Tables made from another table's runs (no recipe of their own): id → the source table id.
+DERIVED_TABLES: dict[str, str] = {"real_calibration": "real_vs_emulated"}
 
 TABLE_KINDS: dict[str, str] = {
     "testing": "trials",
@@ -54,6 +60,8 @@ TABLE_KINDS: dict[str, str] = {
     "real_vs_emulated": "compare",
     "methods_offline": "methods",
     "unseen_grid": "trials",
+    "real": "trials",
+    "real_calibration": "compare",
 }
 
 TABLE_TITLES: dict[str, str] = {
@@ -65,6 +73,8 @@ TABLE_TITLES: dict[str, str] = {
     "real_vs_emulated": "Real vs emulated events",
     "methods_offline": "Emulation methods offline: events, SNN input and output",
     "unseen_grid": "Unseen grid scenarios (generalisation check, not in the paper)",
+    "real": "Real-robot scenarios R1-R4, simulated in the lab scenes (paper-real)",
+    "real_calibration": "Emulator-to-sensor calibration: the M1 θ matching the real event rate",
 }
 
 VERDICTS: tuple[str, ...] = (

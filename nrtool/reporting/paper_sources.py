@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from nrtool.reporting.paper_model import TABLE_IDS
+from nrtool.reporting.paper_model import DERIVED_TABLES, TABLE_IDS
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -21,11 +21,14 @@ __all__ = ["Source", "assign_sources", "choose_sources", "read_json_object", "ta
 
 
 def table_id_of(recipe_name: object) -> str | None:
-    """Table id of a recipe name (``paper-testing``, ``paper-testing_quick`` → ``testing``)."""
+    """Table id of a recipe name (``paper-testing``, ``paper-testing_quick`` → ``testing``).
+
+    Derived tables (:data:`~nrtool.reporting.paper_model.DERIVED_TABLES`) have no recipe.
+    """
     if not isinstance(recipe_name, str) or not recipe_name.startswith("paper-"):
         return None
     tid = recipe_name.removeprefix("paper-").removesuffix("_quick")
-    return tid if tid in TABLE_IDS else None
+    return tid if tid in TABLE_IDS and tid not in DERIVED_TABLES else None
 
 
 #: The :class:`Source` fields of its manifest entry, first and in this order.

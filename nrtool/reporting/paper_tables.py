@@ -1,8 +1,9 @@
 """The paper report's rows: per table id, from the tidy run table of its runs.
 
 Trial tables (scenario × variant, with pooled task/``all``/``mean M1-M5``/``seeds mean`` rows),
-compute times (per stage and condition, pooled over every call), and the rows of the
-``compare`` and ``methods`` kinds (module docstring of :mod:`nrtool.reporting.paper`).
+compute times (per stage and condition, pooled over every call), the rows of the ``compare``
+and ``methods`` kinds, and the θ calibration derived from the compare rows (module docstring of
+:mod:`nrtool.reporting.paper`).
 """
 
 from __future__ import annotations
@@ -22,15 +23,18 @@ from nrtool.reporting.paper_stats import (
     verdict,
     wilson_pct,
 )
-from nrtool.reporting.paper_values import paper_compute_time, paper_value
+from nrtool.reporting.paper_values import PAPER_THETA, paper_compute_time, paper_value
 
 if TYPE_CHECKING:
     import pandas as pd
 
 __all__ = [
     "COMPARE_METRICS",
+    "EXTRA_MEANS",
     "OFFLINE_METRICS",
+    "POOLED_TABLES",
     "TRIAL_MEANS",
+    "calibration_table",
     "compare_table",
     "compute_table",
     "finite_int",
@@ -49,12 +53,23 @@ TRIAL_MEANS: tuple[tuple[str, int, str], ...] = (
     ("N_collisions", 2, ""),
 )
 
+#: Further per-trial means of some tables: (row column, run metric, decimals shown, unit). The
+#: real table carries the per-axis mean |acceleration| (the paper's safety proxy, shown there
+#: only as distributions in a figure).
+EXTRA_MEANS: dict[str, tuple[tuple[str, str, int, str], ...]] = {
+    "real": tuple((f"acc_{ax}", f"acc_{ax}_abs_mean", 3, "m/s²") for ax in "xyz"),
+}
+
+#: Tables with task-average rows ``T1`` … and an ``all`` row per variant.
+POOLED_TABLES: tuple[str, ...] = ("testing", "unseen_grid", "real")
+
 _VARIANT_ORDER: dict[str, tuple[str, ...]] = {
     "testing": ("baseline", "snn"),
     "methods_s30": ("baseline", "M1", "M2", "M3", "M4", "M5", "dvs", "mean M1-M5"),
     "decoding_s25": ("baseline", "snn", "raw-events", "random-events"),
     "seeds_s31": ("baseline",),
     "unseen_grid": ("baseline", "snn"),
+    "real": ("baseline", "snn"),
 }
 
 _PAPER_METHODS = ("M1", "M2", "M3", "M4", "M5")
@@ -170,8 +185,10 @@ def _trial_row(
         "verdict": verdict(ci if n else None, p_s),
     }
     sources = [p_s.source] if p_s else []
-    for metric, _, _ in TRIAL_MEANS:
-        x = as_floats(g[metric]) if metric in g.columns else np.full(len(g), np.nan)
+    means = [(m, m) for m, _, _ in TRIAL_MEANS]
+    means += [(key, col) for key, col, _, _ in EXTRA_MEANS.get(table, ())]
+    for metric, column in means:
+        x = as_floats(g[column]) if column in g.columns else np.full(len(g), np.nan)
         rng = cell_rng(table, scenario, variant, metric)
         mci = bootstrap_mean_ci(x, rng, n_boot)
         p = paper_value(table, scenario, variant, metric)
@@ -209,7 +226,7 @@ def trial_table(table: str, df: pd.DataFrame, n_boot: int) -> list[dict[str, Any
             g = d_sc[d_sc["_variant"] == v]
             rows.append(_trial_row(table, sc, finite_int(task), v, g, n_boot))
     variants = sorted(set(df["_variant"]), key=vkey)
-    if table in ("testing", "unseen_grid"):
+    if table in POOLED_TABLES:
         labels = {sc: _task_label(t) for sc, t in tasks.items()}
         for label in sorted({lb for lb in labels.values() if lb}, key=natural_key):
             scs = [sc for sc, lb in labels.items() if lb == label]
@@ -337,6 +354,59 @@ def compare_table(df: pd.DataFrame) -> list[dict[str, Any]]:
     return rows
 
 
+def calibration_table(compare_rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """``real_calibration`` rows from the ``real_vs_emulated`` rows: M1's θ per input.
+
+    Per input: M1's default θ (calibrate ``none``) and the θ that ``--calibrate rate`` found
+    (its event count closest to the sensor's), their count ratios to the sensor, and the
+    paper's θ of the simulation (28) and of the real camera (45); then one ``all (median)``
+    row. The verdict compares the calibrated θ with the paper's real-camera θ as a point (the
+    search is a bisection on integer grey levels: no interval).
+    """
+    by_input: dict[str, dict[str, dict[str, Any]]] = {}
+    for r in compare_rows:
+        if str(r.get("method", "")).lower() == "m1" and r.get("calibrate") in ("none", "rate"):
+            by_input.setdefault(str(r["input"]), {})[str(r["calibrate"])] = r
+    sim, real = PAPER_THETA["sim"], PAPER_THETA["real"]
+
+    def row(inp: str, default: float, cal: float, extra: dict[str, Any]) -> dict[str, Any]:
+        ok = math.isfinite(cal)
+        return {
+            "input": inp,
+            "method": "m1",
+            "theta_default": default,
+            "theta_calibrated": cal,
+            "theta_ratio": cal / default if ok and default > 0 else math.nan,
+            **extra,
+            "paper_theta_sim": sim.value,
+            "paper_theta_real": real.value,
+            "paper_theta_ratio": real.value / sim.value,
+            "verdict": verdict((cal, cal) if ok else None, real),
+            "paper_source": real.source,
+        }
+
+    rows: list[dict[str, Any]] = []
+    for inp in sorted(by_input):
+        pair = by_input[inp]
+        if "rate" not in pair:
+            continue
+        none, rate = pair.get("none", {}), pair["rate"]
+        extra = {
+            "count_ratio_default": none.get("count_ratio", math.nan),
+            "count_ratio_calibrated": rate.get("count_ratio", math.nan),
+            "real_n_events": rate.get("real_n_events", math.nan),
+        }
+        default = float(none.get("theta", math.nan)) if none else math.nan
+        rows.append(row(inp, default, float(rate.get("theta", math.nan)), extra))
+    if len(rows) > 1:
+        med = {k: float(np.nanmedian([r[k] for r in rows])) for k in ("theta_default",
+               "theta_calibrated", "count_ratio_default", "count_ratio_calibrated")}  # fmt: skip
+        extra = {k: med[k] for k in ("count_ratio_default", "count_ratio_calibrated")}
+        extra["real_n_events"] = math.nan
+        rows.append(row("all (median)", med["theta_default"], med["theta_calibrated"], extra))
+    return rows
+
+
 def methods_table(df: pd.DataFrame) -> list[dict[str, Any]]:
     """``methods_offline`` rows: input × method, means over runs."""
     rows: list[dict[str, Any]] = []
@@ -360,6 +430,8 @@ def table_rows(tid: str, sub: pd.DataFrame, n_boot: int) -> list[dict[str, Any]]
         return compute_table(sub, n_boot)
     if tid == "real_vs_emulated":
         return compare_table(sub)
+    if tid == "real_calibration":
+        return calibration_table(compare_table(sub))
     if tid == "methods_offline":
         return methods_table(sub)
     if "scenario" not in sub.columns or "S" not in sub.columns:

@@ -22,6 +22,11 @@ Units: success rates in %, lengths and distances in m, times in s, collisions pe
 * :data:`PAPER_COMPUTE_TIMES` — the table "Mean computation times (in seconds)" (label
   ``computation_times``): mean ± std per perception iteration, during executions and with no
   stimuli.
+* :data:`PAPER_REAL` — the real-robot table ("Quantitative results of the real experiment
+  runs", label ``real_robot_experiment_scenarios_metrics_table``): ``(S, d_G, l_Y, T)`` per
+  scenario R1–R4 with SNN feedback, 30 trials each, and its "Task Average" row (``all``);
+  :data:`PAPER_THETA` the emulator threshold θ of the simulation and of the real camera
+  (Sec. Real Experiments: "θ: 28 → 45").
 
 :func:`paper_value` looks a value up by table id, scenario, variant and metric.
 """
@@ -34,8 +39,12 @@ __all__ = [
     "BASELINE_SOURCE",
     "COMPUTE_SOURCE",
     "PAPER_COMPUTE_TIMES",
+    "PAPER_REAL",
     "PAPER_TESTING",
     "PAPER_TESTING_TASKS",
+    "PAPER_THETA",
+    "REAL_METRICS",
+    "REAL_SOURCE",
     "TESTING_METRICS",
     "TESTING_SOURCE",
     "PaperValue",
@@ -151,6 +160,30 @@ _FURTHER_S: dict[tuple[str, str], PaperValue] = {
     ),
 }
 
+#: Metric order of the real-robot table's columns (it prints no N_collisions).
+REAL_METRICS: tuple[str, ...] = ("S", "d_G", "l_Y", "T")
+_REAL_DECIMALS: tuple[int, ...] = (1, 3, 3, 3)
+REAL_SOURCE = (
+    "Table 'Quantitative results of the real experiment runs' "
+    "(real_robot_experiment_scenarios_metrics_table)"
+)
+#: The paper's real-robot results with SNN feedback: S [%], d_G [m], l_Y [m], T [s] per
+#: scenario (30 trials each) and the "Task Average" row over R1–R4 (``all``).
+PAPER_REAL: dict[str, tuple[float, float, float, float]] = {
+    "R1": (90.0, 0.026, 1.151, 7.885),
+    "R2": (93.3, 0.024, 0.915, 6.482),
+    "R3": (100.0, 0.026, 0.908, 6.374),
+    "R4": (66.7, 0.027, 0.915, 6.492),
+    "all": (87.5, 0.026, 0.972, 6.808),
+}
+_THETA_SOURCE = "Sec. Real Experiments: the parameters changed for the real arm, 'θ: 28 → 45'"
+#: The paper's M1 emission threshold θ [grey levels]: ``sim`` (tuned in simulation) and ``real``
+#: (the Kinova's camera).
+PAPER_THETA: dict[str, PaperValue] = {
+    "sim": PaperValue(28.0, _THETA_SOURCE, 0),
+    "real": PaperValue(45.0, _THETA_SOURCE, 0),
+}
+
 COMPUTE_SOURCE = "Table 'Mean computation times (in seconds)' (computation_times)"
 #: (stage, condition) → (mean s, std s) per perception iteration; condition ``all`` = "During
 #: Executions", ``no_input`` = "No Stimuli". The paper prints "-" for the avoidance
@@ -170,17 +203,25 @@ def paper_value(table: str, scenario: str, variant: str, metric: str) -> PaperVa
     """The paper's value of one cell of a trial table, or None when it prints none.
 
     Args:
-        table: table id (``testing``, ``methods_s30``, ``decoding_s25``, ``seeds_s31``;
-            ``unseen_grid`` and the others have no paper values).
-        scenario: scenario id (``"12"``), a task-average row (``"T1"`` … ``"T4"``) or ``"all"``.
+        table: table id (``testing``, ``methods_s30``, ``decoding_s25``, ``seeds_s31``,
+            ``real``; ``unseen_grid`` and the others have no paper values).
+        scenario: scenario id (``"12"``, ``"R1"``), a task-average row (``"T1"`` … ``"T4"``) or
+            ``"all"``.
         variant: ``baseline`` or the variant name (``snn``, ``M5``, ``seed-1``, ``mean M1-M5``,
             ``seeds mean`` …).
         metric: ``S``, ``N_collisions``, ``d_G``, ``l_Y`` or ``T``.
     """
-    if table not in ("testing", "methods_s30", "decoding_s25", "seeds_s31"):
+    if table not in ("testing", "methods_s30", "decoding_s25", "seeds_s31", "real"):
         return None
     if variant == "baseline":
         return _BASELINE_S if metric == "S" else None
+    if table == "real":
+        real = PAPER_REAL.get(scenario)
+        if variant != "snn" or real is None or metric not in REAL_METRICS:
+            return None
+        i = REAL_METRICS.index(metric)
+        where = "its 'Task Average' row (R1-R4)" if scenario == "all" else f"scenario {scenario}"
+        return PaperValue(real[i], f"{REAL_SOURCE}, {where}", _REAL_DECIMALS[i])
     if table == "testing":
         if variant != "snn" or metric not in TESTING_METRICS:
             return None

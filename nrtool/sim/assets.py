@@ -223,6 +223,13 @@ TEXTURES: dict[str, Callable[[], NDArray[np.uint8]]] = {
     "black": lambda: _flat((0.05, 0.05, 0.06)),
     "steel": lambda: _flat((0.78, 0.79, 0.8), 0.02, 64, 12),
     "cardboard": lambda: _flat((0.66, 0.5, 0.32), 0.05, 32, 13),
+    # the lab scenes and the real obstacles (nrtool.sim.lab)
+    "lab_floor": lambda: _flat((0.46, 0.48, 0.5), 0.04, 64, 14),
+    "lab_wall": lambda: _flat((0.88, 0.88, 0.85), 0.02, 64, 15),
+    "bench_wood": lambda: _wood(16, 0.95),
+    "light_wood": lambda: _wood(18, 1.05),
+    "shelf_metal": lambda: _flat((0.45, 0.47, 0.5), 0.02, 64, 19),
+    "brushed_metal": lambda: _flat((0.88, 0.89, 0.91), 0.03, 8, 20),
 }
 
 

@@ -12,7 +12,9 @@ Backgrounds (the paper's Appendix A): ``empty`` (grey floor, grey backdrop), ``o
 plaster walls, desks with monitors, bookshelf, bright window), ``store`` (bright bookstore: tiled
 floor, five bookshelves of coloured spines, boxes) and ``kitchen``
 (dim: tiled walls and floor, wooden counter, dark worktop, wall cabinets, fridge; warm light
-(1, 0.85, 0.65)). ``bookstore`` is an alias of ``store``.
+(1, 0.85, 0.65)). ``bookstore`` is an alias of ``store``. The paper's real lab: ``lab1`` (dim,
+by a window) and ``lab2`` (bright, a large wooden table), with the real obstacles
+``wooden_block``, ``hand`` and ``metal_bar`` (:mod:`nrtool.sim.lab`).
 
 Lighting calibration (deviation from ``simulation.md`` §7.2's coefficients, measured in
 ``reports/fidelity/NOTE.md``): M1 (``algorithms.md`` §2.2) fires only where **all three**
@@ -63,10 +65,19 @@ from nrtool.sim.assets import (
     spike_frames,
     spiky_sphere_mesh,
 )
+from nrtool.sim.lab import (
+    LAB_LIGHTING,
+    bar_half_extents,
+    block_half_extents,
+    hand_mesh,
+    hand_parts,
+    lab_props,
+)
 
 __all__ = [
     "BACKGROUNDS",
     "COLORS",
+    "INTRINSIC_COLORS",
     "OBSTACLE_SHAPES",
     "Background",
     "BuiltScene",
@@ -79,10 +90,21 @@ __all__ = [
 ]
 
 Vec3 = tuple[float, float, float]
-ObstacleShape = Literal["box", "buckyball", "spiky_sphere", "rock", "cracker_box"]
-ObstacleColor = Literal["white", "red", "yellow_black", "brick", "cracker"]
+ObstacleShape = Literal[
+    "box", "buckyball", "spiky_sphere", "rock", "cracker_box", "wooden_block", "hand", "metal_bar"
+]
+ObstacleColor = Literal["white", "red", "yellow_black", "brick", "cracker", "wood", "skin", "metal"]
 
-OBSTACLE_SHAPES: tuple[str, ...] = ("box", "buckyball", "spiky_sphere", "rock", "cracker_box")
+OBSTACLE_SHAPES: tuple[str, ...] = (
+    "box", "buckyball", "spiky_sphere", "rock", "cracker_box", "wooden_block", "hand", "metal_bar"
+)  # fmt: skip
+#: Shapes whose look is their own (the colour option is ignored for them).
+INTRINSIC_COLORS: dict[str, str] = {
+    "cracker_box": "cracker",
+    "wooden_block": "wood",
+    "hand": "skin",
+    "metal_bar": "metal",
+}
 # flat colours via rgbaColor, patterns via a PNG texture (§7.4)
 COLORS: dict[str, tuple[str | None, tuple[float, float, float, float]]] = {
     "white": (None, (0.95, 0.95, 0.95, 1.0)),
@@ -90,6 +112,9 @@ COLORS: dict[str, tuple[str | None, tuple[float, float, float, float]]] = {
     "yellow_black": ("yellow_black", (1.0, 1.0, 1.0, 1.0)),
     "brick": ("brick", (1.0, 1.0, 1.0, 1.0)),
     "cracker": ("cracker", (1.0, 1.0, 1.0, 1.0)),
+    "wood": ("light_wood", (1.0, 1.0, 1.0, 1.0)),
+    "skin": (None, (0.90, 0.70, 0.58, 1.0)),  # sRGB (229, 178, 148): light skin
+    "metal": ("brushed_metal", (1.0, 1.0, 1.0, 1.0)),
 }
 
 
@@ -114,6 +139,9 @@ class ObstacleSpec(StageConfig):
     yaw_deg: float = Field(0.0, description="rotation about z [deg]")
     motion: ObstacleMotionSpec | None = None
     mesh_seed: int = Field(7, ge=0, description="rock shape seed (a scenario constant)")
+    stand: bool = Field(
+        False, description="a visual-only stand from the floor up to the obstacle (real R1)"
+    )
 
     def position_at(self, t_s: float) -> NDArray[np.float64]:
         """Centre at trial time ``t_s`` [s], float64 (3,) [m]."""
@@ -256,11 +284,12 @@ class SceneBuilder:
         """Create an obstacle with collision geometry and the collision response disabled."""
         cid = self.cid
         r = spec.size / 2.0
-        if spec.shape in ("box", "cracker_box"):
-            half = [r, r, r] if spec.shape == "box" else [0.03, 0.079, 0.105]
-            half = [h * (spec.size / 0.18 if spec.shape == "cracker_box" else 1.0) for h in half]
+        if spec.shape in ("box", "cracker_box", "wooden_block", "metal_bar"):
+            half = list(_box_half_extents(spec.shape, spec.size))
             vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=cid)
             col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=cid)
+        elif spec.shape == "hand":
+            vis, col = self._hand_shapes(spec.size)
         elif spec.shape == "buckyball":
             path = str(self.assets.mesh_obj("buckyball", buckyball_mesh(1.0)))
             scale = [r, r, r]
@@ -316,7 +345,7 @@ class SceneBuilder:
         )
         # No collision response: the EE passes through and overlaps are counted (§3).
         pb.setCollisionFilterGroupMask(body, -1, 0, 0, physicsClientId=cid)
-        color = "cracker" if spec.shape == "cracker_box" else spec.color
+        color = INTRINSIC_COLORS.get(spec.shape, spec.color)
         tex, rgba = COLORS[color]
         pb.changeVisualShape(body, -1, rgbaColor=rgba, physicsClientId=cid)
         if tex is not None:
@@ -325,6 +354,31 @@ class SceneBuilder:
             )
             self.body_textures[body] = tex
         return body
+
+    def _hand_shapes(self, size: float) -> tuple[int, int]:
+        """Visual (one mesh) and collision (boxes + capsules) shapes of the hand."""
+        cid = self.cid
+        path = str(self.assets.mesh_obj(f"hand_{size:.4f}", hand_mesh(size)))
+        vis = pb.createVisualShape(pb.GEOM_MESH, fileName=path, physicsClientId=cid)
+        parts = hand_parts(size)
+        col = pb.createCollisionShapeArray(
+            shapeTypes=[pb.GEOM_BOX if p.kind == "box" else pb.GEOM_CAPSULE for p in parts],
+            radii=[p.dims[0] if p.kind == "capsule" else 0.0 for p in parts],
+            halfExtents=[list(p.dims) if p.kind == "box" else [0.0] * 3 for p in parts],
+            lengths=[p.dims[1] if p.kind == "capsule" else 0.0 for p in parts],
+            collisionFramePositions=[list(p.center) for p in parts],
+            collisionFrameOrientations=[list(p.quaternion()) for p in parts],
+            physicsClientId=cid,
+        )
+        return int(vis), int(col)
+
+    def stand(self, body: int, spec: ObstacleSpec) -> int:
+        """A visual-only stand from the floor up to the bottom of obstacle ``body``."""
+        lo, hi = pb.getAABB(body, physicsClientId=self.cid)
+        top = float(lo[2])
+        foot = (0.8 * (hi[0] - lo[0]), 0.8 * (hi[1] - lo[1]))
+        x, y, _ = spec.position
+        return self.box((x, y, top / 2), (foot[0], foot[1], top), "dark_wood")
 
     def table(self, spec: TableSpec) -> list[int]:
         """Table (top + legs) and the object on it; visual only."""
@@ -357,7 +411,22 @@ class SceneBuilder:
         for i, ob in enumerate(spec.obstacles):
             ids.append(self.obstacle(ob))
             names.append(f"{ob.shape}#{i}")
+            if ob.stand:
+                props.append(self.stand(ids[-1], ob))
         return BuiltScene(spec, bg.lighting, ids, names, props)
+
+
+def _box_half_extents(shape: str, size: float) -> tuple[float, float, float]:
+    """Half extents [m] of the box-shaped obstacles of overall size ``size`` [m]."""
+    if shape == "cracker_box":
+        k = size / 0.18
+        return (0.03 * k, 0.079 * k, 0.105 * k)
+    if shape == "wooden_block":
+        return block_half_extents(size)
+    if shape == "metal_bar":
+        return bar_half_extents(size)
+    r = size / 2.0
+    return (r, r, r)
 
 
 def _quat_from_matrix(m: NDArray[np.float64]) -> list[float]:
@@ -495,3 +564,20 @@ def _kitchen(b: SceneBuilder) -> Background:
         ),
         ids,
     )
+
+
+def _lab(b: SceneBuilder, variant: str) -> Background:
+    ids = [_floor(b, "lab_floor"), *_walls(b, "lab_wall"), *lab_props(b, variant, _ROOM_X)]
+    direction, color, ambient, diffuse = LAB_LIGHTING[variant]
+    light = Lighting(direction=direction, color=color, ambient=ambient, diffuse=diffuse)
+    return Background(light, ids)
+
+
+@BACKGROUNDS.register("lab1")
+def _lab1(b: SceneBuilder) -> Background:
+    return _lab(b, "lab1")
+
+
+@BACKGROUNDS.register("lab2")
+def _lab2(b: SceneBuilder) -> Background:
+    return _lab(b, "lab2")

@@ -71,7 +71,9 @@ def _set_example(cmd: Any) -> str:
 def test_every_set_help_shows_an_example() -> None:
     cmds = {n: c for n, c in _leaf_commands().items() if _opt(c, "--set") is not None}
     assert set(cmds) >= {"emulate", "compare-methods", "snn", "replay-trial", "run"}
-    examples = {n: _set_example(c) for n, c in cmds.items() if n not in ("run", "recipe validate")}
+    examples = {
+        n: _set_example(c) for n, c in cmds.items() if n not in ("run", "recipe validate", "tune")
+    }
     assert examples["replay-trial"] != "theta=30"  # the old example, an error there
 
 

@@ -83,7 +83,7 @@ def test_snn_json(cli: Any, events_h5: Path, tmp_path: Path) -> None:
 
 
 def test_scenarios_json(cli: Any) -> None:
-    assert len(_json(cli, ["scenarios"])["scenarios"]) == 32
+    assert len(_json(cli, ["scenarios"])["scenarios"]) == 36  # 0-31 and R1-R4
 
 
 def test_replay_trial_from_recording_json(cli: Any, tmp_path: Path) -> None:

@@ -10,10 +10,10 @@ def test_scenarios_json(cli):
     code, out, _ = cli(["scenarios", "--json"])
     assert code == 0
     doc = json.loads(out)
-    assert len(doc["scenarios"]) == 32
+    assert len(doc["scenarios"]) == 36  # 0-31 and R1-R4
     assert doc["task_variables"]["n_grid"] == 416
     code, out, _ = cli(["scenarios", "--json", "--grid"])
-    assert len(json.loads(out)["scenarios"]) == 32 + 416
+    assert len(json.loads(out)["scenarios"]) == 36 + 416
 
 
 def test_scenarios_table(cli):

@@ -33,7 +33,7 @@ __all__ = [
 
 #: Tables added after recipes were published: left out of the hashed form while absent, so
 #: that the recipes of the older kinds keep their hashes.
-_NEW_TABLES = ("compare", "methods")
+_NEW_TABLES = ("compare", "methods", "tune")
 
 
 def canonical_json(obj: Any) -> str:

@@ -267,6 +267,11 @@ def expand_recipe(recipe: Recipe, *, validate: bool = True) -> list[RunSpec]:
     Raises:
         RecipeError: a bad key or value; the message names the file, the run and the key.
     """
+    if recipe.kind == "tune":
+        # a study, not a list of runs: nrtool tune drives it (nrtool.experiments.tune)
+        src = recipe.source or "RECIPE"
+        msg = f"{recipe.where()}: kind 'tune' is a study; run it with `nrtool tune {src}`"
+        raise RecipeError(msg)
     ctx = _context(recipe)
     where = ctx.where
     kind = recipe.kind

@@ -51,7 +51,12 @@ def recipe_from_dict(data: Mapping[str, Any], source: str | Path | None = None) 
             )
             raise RecipeError(msg)
     if recipe.kind != "trials" and own not in data:
-        msg = f"{where}: kind {recipe.kind!r} needs an [{own}] table with at least 'input'"
+        need = "'space' and 'register_as'" if recipe.kind == "tune" else "'input'"
+        msg = f"{where}: kind {recipe.kind!r} needs an [{own}] table with at least {need}"
+        raise RecipeError(msg)
+    if recipe.kind == "tune" and (recipe.sweep or recipe.variants):
+        table = "[sweep]" if recipe.sweep else "[variants]"
+        msg = f"{where}: {table}: kind 'tune' searches [tune.space]; it takes no {table}"
         raise RecipeError(msg)
     return recipe
 

@@ -16,6 +16,7 @@ from pydantic import AfterValidator, BeforeValidator, Field, field_validator, mo
 from nrtool.core.config import StageConfig, parse_override
 from nrtool.core.geometry import MAX_OUTPUT_SIDE, parse_size
 from nrtool.errors import RecipeError
+from nrtool.experiments.tune_space import TuneOptions
 
 __all__ = [
     "COMPARE_METHODS",
@@ -34,7 +35,7 @@ __all__ = [
     "method_names",
 ]
 
-Kind = Literal["trials", "snn", "emulate", "compare", "methods"]
+Kind = Literal["trials", "snn", "emulate", "compare", "methods", "tune"]
 
 #: The option table of each kind.
 KIND_TABLES: dict[str, str] = {
@@ -43,6 +44,7 @@ KIND_TABLES: dict[str, str] = {
     "emulate": "emulation",
     "compare": "compare",
     "methods": "methods",
+    "tune": "tune",
 }
 
 #: Default methods of kind ``compare`` (``nrtool compare-methods``' default list).
@@ -240,6 +242,7 @@ OPTION_MODELS: dict[str, type[StageConfig]] = {
     "emulate": EmulationOptions,
     "compare": CompareOptions,
     "methods": MethodsOptions,
+    "tune": TuneOptions,
 }
 
 
@@ -249,7 +252,8 @@ class Recipe(StageConfig):
     Attributes:
         name: run-directory name (letters, digits, ``._-``).
         description: free text (not part of the hash).
-        kind: ``trials``, ``snn``, ``emulate``, ``compare`` or ``methods``.
+        kind: ``trials``, ``snn``, ``emulate``, ``compare``, ``methods`` or ``tune`` (run by
+            ``nrtool tune``, :mod:`nrtool.experiments.tune_space`).
         seed: root seed of every run (``[sweep] trial_seed`` replaces it per run).
         params: a named parameter set (``paper-sim``, ``spec-defaults``, ``tuned_task1`` …)
             or a TOML file; None: ``paper-sim`` (:data:`nrtool.experiments.params.DEFAULT_PARAMS`).
@@ -259,6 +263,7 @@ class Recipe(StageConfig):
         emulation: options of kind ``emulate``.
         compare: options of kind ``compare``.
         methods: options of kind ``methods``.
+        tune: options of kind ``tune`` (the study).
         sweep: grid axes (dotted key → list, ``"a..b"`` range or scalar).
         variants: named variants (module docstring): the ``variant`` axis.
         quick: ``--set`` items of the quick variant (``nrtool run --quick``; not hashed).
@@ -276,6 +281,7 @@ class Recipe(StageConfig):
     emulation: EmulationOptions | None = None
     compare: CompareOptions | None = None
     methods: MethodsOptions | None = None
+    tune: TuneOptions | None = None
     sweep: dict[str, Any] = Field(default_factory=dict)
     variants: dict[str, dict[str, Any]] = Field(default_factory=dict)
     quick: dict[str, Any] = Field(default_factory=dict)

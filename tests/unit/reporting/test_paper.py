@@ -27,6 +27,7 @@ ENV = {
     "created_at": "2026-01-01T00:00:00+00:00",
 }
 TASKS = {"12": 1, "13": 1, "17": 2, "22": 3, "25": 3, "27": 4, "30": 4, "31": 4}
+TASKS |= {"R1": 1, "R2": 2, "R3": 2, "R4": 2}
 
 
 # --------------------------------------------------------------------------- fabrication
@@ -76,6 +77,7 @@ def recipe_dir(root: Path, name: str, runs: list[dict[str, Any]], kind: str = "t
                 "N_collisions": r.get("N", 0),
                 "reason": r.get("reason", "goal"),
                 "speed_mean": 0.1,
+                **r.get("extra_metrics", {}),
             }
             doc: dict[str, Any] = {
                 "scenario": {"id": str(r["scenario"]), "task": TASKS.get(str(r["scenario"]), 1)},
@@ -267,7 +269,7 @@ def test_testing_table(testing_dir: Path) -> None:
     assert order[:4] == [("12", "baseline"), ("12", "snn"), ("13", "baseline"), ("13", "snn")]
     assert order[-2:] == [("all", "baseline"), ("all", "snn")]
     assert rep.status("testing") == "ok"
-    assert [rep.status(t) for t in TABLE_IDS[1:]] == ["not run"] * 7
+    assert [rep.status(t) for t in TABLE_IDS[1:]] == ["not run"] * (len(TABLE_IDS) - 1)
 
 
 def test_results_json_schema_and_not_run_tables(testing_dir: Path, tmp_path: Path) -> None:
@@ -724,3 +726,101 @@ def test_trajectory_and_scatter_figures(tmp_path: Path) -> None:
     img = imread(out / "testing_trajectories.png")
     assert img.shape[:2] == (560, 800)  # two task rows (2.6 in each) of two panels, 100 dpi
     assert np.unique(img.reshape(-1, img.shape[-1]), axis=0).shape[0] > 10
+
+
+# --------------------------------------------------------------------------- real R1-R4
+
+
+def _real_runs() -> list[dict[str, Any]]:
+    """R1-R4: 2 baseline trials each (S 0) and SNN successes R1 3/4, R2 2/2, R3 1/2, R4 0/2."""
+    snn = {"R1": [1, 1, 1, 0], "R2": [1, 1], "R3": [1, 0], "R4": [0, 0]}
+    runs: list[dict[str, Any]] = []
+    for sc, ok in snn.items():
+        for variant, feedback, outcomes in (("baseline", "none", [0, 0]), ("snn", "snn", ok)):
+            for k, s in enumerate(outcomes):
+                acc = {"acc_x_abs_mean": 0.1 + k, "acc_y_abs_mean": 0.2, "acc_z_abs_mean": 0.3}
+                runs.append(
+                    {
+                        "variant": variant,
+                        "scenario": sc,
+                        "feedback": feedback,
+                        "seed": k,
+                        "S": s,
+                        "N": 1 - s,
+                        "T": 6.0 + k,
+                        "l_Y": 0.9,
+                        "extra_metrics": acc,
+                    }
+                )
+    return runs
+
+
+def test_real_table_and_figures(tmp_path: Path) -> None:
+    assert table_id_of("paper-real") == "real" and table_id_of("paper-real_quick") == "real"
+    assert table_id_of("paper-real_calibration") is None  # derived: no recipe of its own
+    d = recipe_dir(tmp_path / "runs" / "real", "paper-real", _real_runs())
+    rep = build(d)
+    rows = rep.tables["real"]
+    r1 = row(rows, scenario="R1", variant="snn")
+    assert (r1["n"], r1["k"], r1["S"], r1["task"]) == (4, 3, 75.0, 1)
+    assert (r1["paper_S"], r1["paper_T"], r1["paper_l_Y"], r1["paper_d_G"]) == (
+        90.0,
+        7.885,
+        1.151,
+        0.026,
+    )
+    assert r1["paper_N_collisions"] is None  # the real table prints none
+    assert r1["verdict"] == "paper inside CI" and r1["T_verdict"] == "paper inside CI"
+    assert r1["l_Y_verdict"] == "nrtool lower"  # 0.9 in every trial < 1.151
+    assert r1["acc_x"] == pytest.approx(np.mean([0.1, 1.1, 2.1, 3.1]))
+    assert r1["acc_x_ci"][0] <= r1["acc_x"] <= r1["acc_x_ci"][1]
+    assert r1["acc_z"] == pytest.approx(0.3) and r1["acc_z_verdict"] == "no paper value"
+    r4 = row(rows, scenario="R4", variant="snn")
+    assert (r4["S"], r4["paper_S"], r4["verdict"]) == (0.0, 66.7, "nrtool lower")
+    # the paper's single baseline batch and its Task Average: the pooled rows
+    base = row(rows, scenario="all", variant="baseline")
+    assert (base["n"], base["k"], base["paper_S"], base["verdict"]) == (
+        8,
+        0,
+        0.0,
+        "paper inside CI",
+    )
+    avg = row(rows, scenario="all", variant="snn")
+    assert (avg["n"], avg["k"], avg["paper_S"], avg["paper_l_Y"]) == (10, 6, 87.5, 0.972)
+    t2 = row(rows, scenario="T2", variant="snn")
+    assert (t2["n"], t2["k"], t2["paper_S"]) == (6, 3, None)
+    assert rep.status("real") == "ok" and rep.status("real_calibration") == "not run"
+    out = tmp_path / "out"
+    written = {p.name for p in write_paper_report(rep, out)}
+    figs = rep.manifest["tables"]["real"]["figures"]
+    assert figs == ["real_metrics.png", "real_accelerations.png"] and set(figs) <= written
+    doc = json.loads((out / "results.json").read_text())
+    assert [r["scenario"] for r in doc["tables"]["real"]][:2] == ["R1", "R1"]
+    md = (out / "tables.md").read_text()
+    assert "(`real`)" in md and "acc_x [m/s²] (95 % CI)" in md and "90.0 (paper inside CI)" in md
+
+
+def test_real_calibration_is_derived_from_the_compare_runs(tmp_path: Path) -> None:
+    runs = []
+    for inp, theta_rate, ratio in (("a.aedat4", 5.0, 0.9), ("b.aedat4", 9.0, 1.1)):
+        for cal, theta, cr in (("none", 28.0, 0.01), ("rate", theta_rate, ratio)):
+            metrics = {"real.n_events": 7000, "n_intervals": 2, "m1.theta": theta,
+                       "m1.count_ratio": cr, "m5.theta": 99.0}  # fmt: skip
+            doc = {"kind": "compare", "input": f"/data/{inp}", "calibrate": cal,
+                   "metrics": metrics, "methods": ["m1", "m5"]}  # fmt: skip
+            runs.append({"input": f"/data/{inp}", "doc": doc})
+    d = recipe_dir(tmp_path / "cmp", "paper-real_vs_emulated", runs, kind="compare")
+    rep = build(d)
+    rows = rep.tables["real_calibration"]
+    assert [r["input"] for r in rows] == ["/data/a.aedat4", "/data/b.aedat4", "all (median)"]
+    a = rows[0]
+    assert (a["theta_default"], a["theta_calibrated"], a["count_ratio_calibrated"]) == (28, 5, 0.9)
+    assert a["theta_ratio"] == pytest.approx(5 / 28)
+    assert (a["paper_theta_sim"], a["paper_theta_real"]) == (28.0, 45.0)
+    assert a["paper_theta_ratio"] == pytest.approx(45 / 28) and a["verdict"] == "nrtool lower"
+    assert rows[2]["theta_calibrated"] == pytest.approx(7.0)
+    meta = rep.manifest["tables"]["real_calibration"]
+    assert meta["status"] == "ok" and meta["recipe_dirs"][0]["path"] == str(d)
+    assert meta["figures"] == [] and rep.status("real_vs_emulated") == "ok"
+    md = to_markdown(rep)
+    assert "(`real_calibration`)" in md and "28 → 45 (nrtool lower)" in md
