@@ -24,6 +24,28 @@ __all__ = ["register"]
 #: at most this many worker processes (each holds a Python interpreter, numpy, torch…)
 MAX_JOBS = 256
 
+#: ``--engine`` of the commands that run trials in parallel (``run``, ``tune``)
+EngineOpt = Annotated[
+    Engine,
+    typer.Option(
+        "--engine",
+        help="local (process pool) or ray (the distributed extra).",
+        case_sensitive=False,
+    ),
+]
+#: ``--address`` of the same commands
+AddressOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--address",
+        metavar="HOST:PORT",
+        help="Ray cluster to run on (with --engine ray): the head node's HOST:PORT from "
+        "`ray start --head`, ray://HOST:PORT or auto. Default: RAY_ADDRESS, else a local "
+        "cluster for this run. nrtool must be installed on every node.",
+        show_default=False,
+    ),
+]
+
 RecipeArg = Annotated[
     Path,
     typer.Argument(
@@ -158,25 +180,8 @@ def run_cmd(
             callback=int_range("--jobs", 1, MAX_JOBS),
         ),
     ] = 1,
-    engine: Annotated[
-        Engine,
-        typer.Option(
-            "--engine",
-            help="local (process pool) or ray (the distributed extra).",
-            case_sensitive=False,
-        ),
-    ] = Engine.local,
-    address: Annotated[
-        str | None,
-        typer.Option(
-            "--address",
-            metavar="HOST:PORT",
-            help="Ray cluster to run on (with --engine ray): the head node's HOST:PORT from "
-            "`ray start --head`, ray://HOST:PORT or auto. Default: RAY_ADDRESS, else a local "
-            "cluster for this run. nrtool must be installed on every node.",
-            show_default=False,
-        ),
-    ] = None,
+    engine: EngineOpt = Engine.local,
+    address: AddressOpt = None,
     force: Annotated[bool, typer.Option("--force", help="Rerun finished runs too.")] = False,
     dry_run: Annotated[
         bool, typer.Option("--dry-run", help="List the expanded runs; run nothing.")

@@ -13,7 +13,7 @@ import typer
 from nrtool.cli._choices import Engine
 from nrtool.cli._options import JsonOpt, QuietOpt, console, echo_json, int_range, progress
 from nrtool.cli._paths import Out, check_paths
-from nrtool.cli.run import MAX_JOBS, RecipeArg, RecipeSetOpt
+from nrtool.cli.run import MAX_JOBS, AddressOpt, EngineOpt, RecipeArg, RecipeSetOpt
 
 if TYPE_CHECKING:
     from collections.abc import Iterable, Sequence
@@ -113,23 +113,8 @@ def tune_cmd(
             help=f"Candidates evaluated at once (worker processes), 1 to {MAX_JOBS}.",
         ),
     ] = 1,
-    engine: Annotated[
-        Engine,
-        typer.Option(
-            "--engine",
-            case_sensitive=False,
-            help="local (process pool) or ray (the distributed extra).",
-        ),
-    ] = Engine.local,
-    address: Annotated[
-        str | None,
-        typer.Option(
-            "--address",
-            metavar="HOST:PORT",
-            show_default=False,
-            help="Ray cluster (with --engine ray), as for nrtool run.",
-        ),
-    ] = None,
+    engine: EngineOpt = Engine.local,
+    address: AddressOpt = None,
     register_dir: Annotated[
         Path | None,
         typer.Option(
