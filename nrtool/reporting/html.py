@@ -87,6 +87,8 @@ def render_page(
     report: PaperReport,
     tables: Sequence[DisplayTable],
     figures: Mapping[str, Sequence[tuple[str, str]]],
+    *,
+    tune: Sequence[tuple[str, str]] = (),
 ) -> str:
     """The HTML text of the page.
 
@@ -94,6 +96,7 @@ def render_page(
         report: the report (manifest, warnings).
         tables: every table in display form (:func:`nrtool.reporting.paper_display.display_tables`).
         figures: per table id, the ``(file name, caption)`` of each figure written.
+        tune: ``(link, summary)`` of each ``nrtool tune`` study among the inputs.
     """
     man = report.manifest
     git = man.get("git") or {}
@@ -151,6 +154,10 @@ def render_page(
                 f"<figcaption>{_e(caption)}</figcaption></figure>"
             )
         out.append("</section>")
+    if tune:
+        out.append('<h2 id="tune">Automated tuning (nrtool tune)</h2><ul class="prov">')
+        out += [f'<li><a href="{_e(href)}">{_e(text)}</a></li>' for href, text in tune]
+        out.append("</ul>")
     if report.warnings:
         out.append('<h2 id="warnings">Warnings</h2><ul class="warnings">')
         out += [f"<li>{_e(w)}</li>" for w in report.warnings]

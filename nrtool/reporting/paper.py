@@ -129,6 +129,7 @@ from nrtool.reporting.paper_model import (
 )
 from nrtool.reporting.paper_sources import assign_sources, choose_sources
 from nrtool.reporting.paper_tables import table_rows
+from nrtool.reporting.paper_tune import find_tune_studies, tune_links
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -224,6 +225,7 @@ def build_paper_report(
         "inputs": [str(p) for p in paths],
         "n_boot": n_boot,
         "tables": table_meta,
+        "tune_studies": find_tune_studies(paths),
         "warnings": notes,
         "honest_protocol": HONEST_PROTOCOL,
     }
@@ -296,7 +298,8 @@ def write_paper_report(
     for tid, figs in figure_names.items():
         report.manifest["tables"][tid]["figures"] = [n for n, _ in figs]
     results = json.dumps(report.results(), indent=2, allow_nan=False, ensure_ascii=False) + "\n"
-    page = render_page(report, display_tables(report), figure_names)
+    links = tune_links(report.manifest.get("tune_studies", []), out)
+    page = render_page(report, display_tables(report), figure_names, tune=links)
     for name, text in (
         ("results.json", results),
         ("tables.md", to_markdown(report)),

@@ -824,3 +824,30 @@ def test_real_calibration_is_derived_from_the_compare_runs(tmp_path: Path) -> No
     assert meta["figures"] == [] and rep.status("real_vs_emulated") == "ok"
     md = to_markdown(rep)
     assert "(`real_calibration`)" in md and "28 → 45 (nrtool lower)" in md
+
+
+def test_tune_studies_under_the_inputs_are_listed_and_linked(
+    testing_dir: Path, tmp_path: Path
+) -> None:
+    study = tmp_path / "runs" / "tune_task1" / "abc"
+    study.mkdir(parents=True)
+    _write(study / "tune.json", {"recipe": "tune_task1", "study": "tune-abc"})
+    cand = {"number": 7, "objective": 0.9, "params": {"emulate.theta": 31}, "S": 1.0, "T": 9.1}
+    _write(
+        study / "validation.json",
+        {"n_candidates": 120, "selected": 7, "selected_on": "validation 4-11",
+         "candidates": [cand], "base": {"S": 0.5, "T": 9.5}},
+    )  # fmt: skip
+    (study / "tune.html").write_text("<html></html>")
+    running = tmp_path / "runs" / "tune_task1" / "still-running"
+    running.mkdir()
+    _write(running / "tune.json", {"recipe": "tune_task1", "study": "tune-def"})  # no validation
+    out = tmp_path / "out"
+    write_paper_report(build(testing_dir, tmp_path / "runs" / "tune_task1"), out)
+    (st,) = json.loads((out / "results.json").read_text())["manifest"]["tune_studies"]
+    assert st["study"] == "tune-abc" and st["n_candidates"] == 120
+    assert st["selected"]["number"] == 7 and st["selected"]["params"] == {"emulate.theta": 31}
+    assert st["base"]["S"] == 0.5
+    page = (out / "index.html").read_text()
+    assert 'href="../runs/tune_task1/abc/tune.html"' in page
+    assert "120 candidates; selected #7 on validation 4-11" in page
