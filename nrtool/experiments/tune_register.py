@@ -25,17 +25,17 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from nrtool.core.atomic import write_atomic
 from nrtool.core.config import load_toml
+from nrtool.core.documents.manifest import git_revision
 from nrtool.errors import ConfigError, WriterError
 from nrtool.experiments.params import PARAMETER_SET_FILES, TUNE_TOOL, resolve_params
 
-__all__ = ["check_registrable", "full_values", "git_revision", "register_set", "toml_text"]
+__all__ = ["check_registrable", "full_values", "git_text", "register_set", "toml_text"]
 
 
 def _drop_none(tree: Mapping[str, Any]) -> dict[str, Any]:
@@ -93,20 +93,12 @@ def toml_text(doc: Mapping[str, Any], prefix: str = "") -> str:
     return out
 
 
-def git_revision(root: Path) -> str:
-    """The checkout's ``git rev-parse HEAD`` (``-dirty`` when it has changes), else ``unknown``."""
-    try:
-        rev = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10,
-            check=True,
-        ).stdout.strip()  # fmt: skip
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
-            capture_output=True, text=True, timeout=10, check=True,
-        ).stdout.strip()  # fmt: skip
-    except (OSError, subprocess.SubprocessError):
+def git_text() -> str:
+    """The checkout's revision for a TOML value: ``COMMIT``, ``COMMIT-dirty`` or ``unknown``."""
+    g = git_revision()
+    if g is None:
         return "unknown"
-    return f"{rev}-dirty" if dirty else rev
+    return f"{g['commit']}-dirty" if g["dirty"] else str(g["commit"])
 
 
 def _is_tuned(path: Path) -> bool:

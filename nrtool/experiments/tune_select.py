@@ -40,7 +40,7 @@ from nrtool.experiments.tune_plan import TrialOutcome, TunePlan
 from nrtool.experiments.tune_register import (
     check_registrable,
     full_values,
-    git_revision,
+    git_text,
     register_set,
 )
 from nrtool.experiments.tune_space import objective, score_rows
@@ -236,7 +236,7 @@ def run_tune(
                 "objective": o.objective.model_dump(mode="json"),
                 "tuning_objective": best["tuning"],
                 "date": now_utc(),
-                "git": git_revision(RECIPES_DIR.parent),
+                "git": git_text(),
                 "validation": {
                     str(r["number"]): {k: r[k] for k in ("objective", "S", "T", "l_Y", "acc")
                                        if r.get(k) is not None}
