@@ -103,7 +103,11 @@ class Registry(Generic[T]):
         return self._origin[self._key(name)]
 
     def __contains__(self, name: object) -> bool:
-        return isinstance(name, str) and self._key(name) in self.names()
+        if not isinstance(name, str):
+            return False
+        key = self._key(name)
+        # a built-in name answers without the entry-point scan (as in get())
+        return key in self._items or key in self._lazy or key in self.names()
 
     def get(self, name: str) -> T:
         """Return the implementation named ``name``, importing it if lazy.

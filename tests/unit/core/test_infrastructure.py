@@ -119,3 +119,13 @@ def test_registry_forgets_entry_points_but_keeps_built_ins() -> None:
     reg._origin["two"] = "entry point math:pi"
     reg.forget_entry_points()
     assert reg.names() == ["one"]
+
+
+def test_membership_of_a_built_in_name_needs_no_entry_point_scan() -> None:
+    reg: Registry[int] = Registry("thing", group="nrtool.no-such-group")
+    reg.add("one", 1)
+    reg.register_lazy("two", "math:pi")
+    assert "One" in reg and "two" in reg
+    assert not reg._eps_loaded  # answered from the built-ins
+    assert "three" not in reg
+    assert reg._eps_loaded  # an unknown name looks at the plugins too
