@@ -35,6 +35,7 @@ def result_json(result: TuneResult) -> dict[str, Any]:
         "counts": result.counts(), "ran": result.state.ran, "recovered": result.state.recovered,
         "base_tuning": result.state.base.as_dict(), "base_validation": result.base,
         "validation": result.validation, "selected": result.selected,
+        "beats_base": result.beats_base,
         "registered": None if result.registered is None else str(result.registered),
         "report": str(result.report), "wall_s": result.wall_s,
     }  # fmt: skip
@@ -67,7 +68,10 @@ def _summary(result: TuneResult) -> None:
     for col in ("candidate", "parameters", "tuning J", "validation J", "S", "T [s]", "l_Y [m]"):
         table.add_column(col)
     b = result.base
-    table.add_row("base set", "-", "-", "-", f"{b['S']:.3f}", f"{b['T']:.2f}", f"{b['l_Y']:.3f}")
+    table.add_row(
+        f"base set {result.plan.params}", "-", "-", f"{b['objective']:.3f}", f"{b['S']:.3f}",
+        f"{b['T']:.2f}", f"{b['l_Y']:.3f}",
+    )  # fmt: skip
     for r in result.validation:
         mark = " *" if r["number"] == result.selected["number"] else ""
         params = " ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
@@ -83,7 +87,16 @@ def _summary(result: TuneResult) -> None:
     con = console()
     con.print(table)
     c = result.counts()
-    reg = f"registered {result.registered}" if result.registered is not None else "not registered"
+    if result.registered is not None:
+        reg = f"registered {result.registered}"
+    elif not result.beats_base:
+        reg = (
+            f"not registered: the base set {result.plan.params} stays best on validation "
+            f"(J {b['objective']:.3f} vs {result.selected['objective']:.3f}; "
+            '[tune] register_if = "always" registers the best candidate anyway)'
+        )
+    else:
+        reg = "not registered"
     con.print(
         f"{c['complete']} complete, {c['pruned']} pruned, {c['fail']} failed "
         f"({result.state.ran} run now) in {result.wall_s:.1f} s; selected #"

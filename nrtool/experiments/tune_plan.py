@@ -10,8 +10,8 @@ with the candidate as dotted overrides on the base set, scored by
 stay on its node): it returns the metrics the objective needs.
 
 The study's identity (:attr:`TunePlan.study_hash`) is the recipe's content hash without
-``n_trials``, ``top_k`` and ``register_as``: they do not change what a candidate scores, so raising
-``n_trials`` continues the same study.
+``n_trials``, ``top_k``, ``register_as`` and ``register_if``: they do not change what a candidate
+scores, so raising ``n_trials`` continues the same study.
 """
 
 from __future__ import annotations
@@ -161,7 +161,7 @@ class TunePlan:
 def _study_hash(recipe: Recipe) -> str:
     d = canonical_recipe(recipe)
     tune = dict(d.get("tune") or {})
-    for key in ("n_trials", "top_k", "register_as"):
+    for key in ("n_trials", "top_k", "register_as", "register_if"):
         tune.pop(key, None)
     d["tune"] = tune
     d.pop("name", None)

@@ -5,8 +5,10 @@
 ``top_k`` completed candidates by tuning objective re-run on the validation scenarios, each
 candidate's trials cached in ``validation/<number>.json``, the base set's in ``base.json``), the
 selection (the best validation objective; ties: the better tuning objective, then the earlier
-candidate), ``validation.json``, the registered set (:mod:`nrtool.experiments.tune_register`)
-and the report page (:mod:`nrtool.reporting.tune_report`). The testing scenarios are never
+candidate), ``validation.json``, the registered set (:mod:`nrtool.experiments.tune_register`;
+with ``register_if = "beats_base"`` only when the winner's validation objective is above the
+base set's, whose objective on its own trials is its success rate) and the report page
+(:mod:`nrtool.reporting.tune_report`). The testing scenarios are never
 run (:func:`nrtool.experiments.tune_space.check_scenarios` refused them when the plan was made).
 """
 
@@ -118,7 +120,7 @@ def validate_candidates(
             score = score_rows(doc["rows"])
             row |= {"objective": objective(score, base, o.objective), **score.as_dict()}
         rows.append(row)
-    return base.as_dict(), rows
+    return base.as_dict() | {"objective": objective(base, base, o.objective)}, rows
 
 
 def select(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
@@ -156,7 +158,9 @@ class TuneResult:
         base: the base set's score on the validation trials.
         validation: the candidates' validation rows.
         selected: the winner's row.
-        registered: the registered set's file, or None (``register=False``).
+        beats_base: whether the winner's validation objective is above the base set's.
+        registered: the registered set's file, or None (``register=False``, or the base set
+            stayed best under ``register_if = "beats_base"``).
         report: ``tune.html``.
         wall_s: wall time of this call [s].
     """
@@ -166,6 +170,7 @@ class TuneResult:
     base: dict[str, Any]
     validation: list[dict[str, Any]]
     selected: dict[str, Any]
+    beats_base: bool
     registered: Path | None
     report: Path
     wall_s: float
@@ -215,15 +220,17 @@ def run_tune(
         state = run_study(plan, evaluate, jobs=jobs, on_progress=on_study)
         base, rows = validate_candidates(plan, state.study, evaluate, on_progress=on_validation)
         best = select(rows)
+        beats = float(best["objective"]) > float(base["objective"])
         n_cand = len(finished_trials(state.study))
         label = f"validation {scenario_label(o.validation)}"
         write_json(out / "validation.json", {
             "selected_on": label, "scenarios": o.validation, "seeds": o.val_seeds,
             "objective": o.objective.model_dump(mode="json"), "base": base, "candidates": rows,
-            "selected": best["number"], "n_candidates": n_cand,
+            "selected": best["number"], "n_candidates": n_cand, "beats_base": beats,
+            "register_if": o.register_if,
         })  # fmt: skip
         registered = None
-        if register:
+        if register and (beats or o.register_if == "always"):
             prov = {
                 "study": f"{plan.db_path}:{plan.study_name}",
                 "trial": best["number"],
@@ -235,6 +242,9 @@ def run_tune(
                 "recipe_hash": recipe_hash(plan.recipe),
                 "objective": o.objective.model_dump(mode="json"),
                 "tuning_objective": best["tuning"],
+                "validation_objective": best["objective"],
+                "base_validation_objective": base["objective"],
+                "beats_base": beats,
                 "date": now_utc(),
                 "git": git_text(),
                 "validation": {
@@ -253,4 +263,6 @@ def run_tune(
             importances=imp, importances_note=why, validation=rows, base=base,
             selected=best["number"], selected_on=label, registered=registered,
         ))  # fmt: skip
-    return TuneResult(plan, state, base, rows, best, registered, report, time.perf_counter() - t0)
+    return TuneResult(
+        plan, state, base, rows, best, beats, registered, report, time.perf_counter() - t0
+    )

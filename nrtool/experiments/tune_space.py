@@ -134,6 +134,10 @@ class TuneOptions(StageConfig):
         pruner: ``median`` (Optuna's median pruner after each tuning scenario) or ``none``.
         pruner_startup: candidates completed before the pruner prunes.
         objective: the weights of the objective (:class:`ObjectiveRule`).
+        register_if: ``beats_base`` registers the winner only when its validation objective is
+            above the base set's on the same trials (the base set takes part in the
+            selection: a study that found nothing better says so and registers nothing);
+            ``always`` registers the best candidate regardless.
     """
 
     space: dict[str, Any] = Field(min_length=1)
@@ -148,6 +152,7 @@ class TuneOptions(StageConfig):
     pruner: Literal["median", "none"] = "median"
     pruner_startup: int = Field(5, ge=0, le=MAX_TRIALS)
     objective: ObjectiveRule = Field(default_factory=ObjectiveRule)
+    register_if: Literal["beats_base", "always"] = "beats_base"
 
     @field_validator("scenarios", "validation", mode="before")
     @classmethod

@@ -12,7 +12,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from nrtool.reporting.paper_model import HONEST_PROTOCOL, TABLE_IDS, TABLE_TITLES, PaperReport
+from nrtool.reporting.paper_model import (
+    HONEST_PROTOCOL,
+    TABLE_IDS,
+    TABLE_TITLES,
+    PaperReport,
+    table_base,
+)
 from nrtool.reporting.paper_tables import (
     COMPARE_METRICS,
     EXTRA_MEANS,
@@ -101,7 +107,8 @@ def _paper_cell(p: Any, verdict_text: str, digits: int, std: Any = None) -> Cell
 
 
 def _trial_display(tid: str, rows: list[dict[str, Any]]) -> DisplayTable:
-    means = [*TRIAL_MEANS, *((key, d, u) for key, _, d, u in EXTRA_MEANS.get(tid, ()))]
+    base = table_base(tid)
+    means = [*TRIAL_MEANS, *((key, d, u) for key, _, d, u in EXTRA_MEANS.get(base, ()))]
     metrics = [("S", 1, "S [%]")] + [(m, d, f"{m} [{u}]" if u else m) for m, d, u in means]
     with_paper = [m for m, _, _ in metrics if any(r.get(f"paper_{m}") is not None for r in rows)]
     headers = ["scenario", "variant", "n"]
@@ -137,14 +144,17 @@ def _trial_display(tid: str, rows: list[dict[str, Any]]) -> DisplayTable:
         )
     if not with_paper and rows:
         notes.append("The paper has no values for this table (verdict 'no paper value').")
-    if tid in POOLED_TABLES:
+    if base in POOLED_TABLES:
         notes.append("T1-T4: task averages, pooled over the task's trials; all: every scenario.")
-    if tid == "real":
+    if base == "real":
         notes.append(
             "The paper pools its baseline trials of all scenarios into one batch (row all / "
-            "baseline); its 'Task Average' is row all / snn. acc_x, acc_y, acc_z: mean over "
-            "trials of each trial's mean |acceleration| per axis (the paper shows them only as "
-            "distributions)."
+            "baseline); its 'Task Average' is row all / snn."
+        )
+    if EXTRA_MEANS.get(base):
+        notes.append(
+            "acc_x, acc_y, acc_z: mean over trials of each trial's mean |acceleration| per axis "
+            "(the paper shows them only as distributions)."
         )
     return _display(tid, rows, headers, body, notes)
 

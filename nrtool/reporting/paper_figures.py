@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from nrtool.core.documents.runs import MethodsRunDocument, read_document
 from nrtool.errors import ReaderError
 from nrtool.reporting.numeric import as_floats
-from nrtool.reporting.paper_model import FigureSpec, report_warning
+from nrtool.reporting.paper_model import FigureSpec, report_warning, table_base
 from nrtool.reporting.paper_plots import (
     paper_metric_panels,
     paper_success_figure,
@@ -54,11 +54,12 @@ def _trial_figures(
     per_sc = [r for r in rows if not re.fullmatch(r"T\d+|all", str(r["scenario"]))]
     pooled = [r for r in rows if re.fullmatch(r"T\d+|all", str(r["scenario"]))]
     specs: list[FigureSpec] = []
-    if table == "testing":
+    base = table_base(table)
+    if base == "testing":
         specs.append(
             FigureSpec(
                 table,
-                "testing_success.png",
+                f"{table}_success.png",
                 "Success rate per scenario (Wilson 95 % CI) and the paper's",
                 lambda: paper_success_figure(per_sc, x_key="scenario"),
             )
@@ -66,7 +67,7 @@ def _trial_figures(
         specs.append(
             FigureSpec(
                 table,
-                "testing_T_lY.png",
+                f"{table}_T_lY.png",
                 "Execution time T and trajectory length l_Y per scenario: "
                 "baseline vs module (bootstrap 95 % CI) and the paper's",
                 lambda: paper_metric_panels(
@@ -77,13 +78,13 @@ def _trial_figures(
                 ),
             )
         )
-    elif table == "real":
-        specs += _real_figures(per_sc, pooled)
-    elif table == "unseen_grid":
+    elif base == "real":
+        specs += _real_figures(per_sc, pooled, table)
+    elif base == "unseen_grid":
         specs.append(
             FigureSpec(
                 table,
-                "unseen_grid_tasks.png",
+                f"{table}_tasks.png",
                 "Success per task on the unseen grid scenarios (Wilson 95 % CI)",
                 lambda: paper_success_figure(pooled, x_key="scenario", xlabel="task"),
             )
@@ -91,7 +92,7 @@ def _trial_figures(
         specs.append(
             FigureSpec(
                 table,
-                "unseen_grid_success.png",
+                f"{table}_success.png",
                 "Success per unseen grid scenario (Wilson 95 % CI)",
                 lambda: paper_success_figure(per_sc, x_key="scenario", rotate=True),
             )
@@ -123,16 +124,21 @@ def _trial_figures(
     return specs
 
 
-def _real_figures(per_sc: list[dict[str, Any]], pooled: list[dict[str, Any]]) -> list[FigureSpec]:
-    """The real table's figures: S, T and l_Y, and the per-axis accelerations (paper's safety)."""
+def _real_figures(
+    per_sc: list[dict[str, Any]], pooled: list[dict[str, Any]], table: str = "real"
+) -> list[FigureSpec]:
+    """The real table's figures: S, T and l_Y, and the per-axis accelerations (paper's safety).
+
+    ``table``: ``real`` or a table laid out like it (``real_tuned``), the figures' prefix.
+    """
     # as the paper's table and figure: the module per scenario and pooled, one baseline batch
     by_sc = [r for r in per_sc if r["variant"] == "snn"]
     by_sc += [r for r in pooled if r["scenario"] == "all"]
     axes = tuple((f"acc_{ax}", f"mean |ÿ_{ax}| [m/s²]") for ax in "xyz")
     return [
         FigureSpec(
-            "real",
-            "real_metrics.png",
+            table,
+            f"{table}_metrics.png",
             "R1-R4 with SNN feedback and the pooled baseline ('all'): S (Wilson 95 % CI), T "
             "and l_Y (bootstrap 95 % CI), with the paper's values",
             lambda: paper_metric_panels(
@@ -143,8 +149,8 @@ def _real_figures(per_sc: list[dict[str, Any]], pooled: list[dict[str, Any]]) ->
             ),
         ),
         FigureSpec(
-            "real",
-            "real_accelerations.png",
+            table,
+            f"{table}_accelerations.png",
             "Mean |acceleration| per axis (per-trial mean, bootstrap 95 % CI of the mean over "
             "trials): baseline vs module per scenario; the paper shows these only as "
             "distributions",

@@ -26,6 +26,7 @@ __all__ = [
     "REPORT_FORMAT",
     "TABLE_IDS",
     "TABLE_KINDS",
+    "TABLE_LIKE",
     "TABLE_TITLES",
     "VERDICTS",
     "FigureSpec",
@@ -33,6 +34,7 @@ __all__ = [
     "PaperReportWarning",
     "jsonable",
     "report_warning",
+    "table_base",
 ]
 
 TABLE_IDS: tuple[str, ...] = (
@@ -46,7 +48,25 @@ TABLE_IDS: tuple[str, ...] = (
     "unseen_grid",
     "real",
     "real_calibration",
+    "testing_tuned",
+    "unseen_grid_tuned",
+    "real_tuned",
 )
+
+#: Tables that repeat another table's protocol with the set ``nrtool tune`` registered (their
+#: recipes differ only in ``params``): id → the table whose rows, paper values and figures
+#: they share.
+TABLE_LIKE: dict[str, str] = {
+    "testing_tuned": "testing",
+    "unseen_grid_tuned": "unseen_grid",
+    "real_tuned": "real",
+}
+
+
+def table_base(tid: str) -> str:
+    """The table whose layout ``tid`` shares (:data:`TABLE_LIKE`; itself otherwise)."""
+    return TABLE_LIKE.get(tid, tid)
+
 
 #: Tables made from another table's runs (no recipe of their own): id → the source table id.
 DERIVED_TABLES: dict[str, str] = {"real_calibration": "real_vs_emulated"}
@@ -62,6 +82,9 @@ TABLE_KINDS: dict[str, str] = {
     "unseen_grid": "trials",
     "real": "trials",
     "real_calibration": "compare",
+    "testing_tuned": "trials",
+    "unseen_grid_tuned": "trials",
+    "real_tuned": "trials",
 }
 
 TABLE_TITLES: dict[str, str] = {
@@ -75,6 +98,9 @@ TABLE_TITLES: dict[str, str] = {
     "unseen_grid": "Unseen grid scenarios (generalisation check, not in the paper)",
     "real": "Real-robot scenarios R1-R4, simulated in the lab scenes (paper-real)",
     "real_calibration": "Emulator-to-sensor calibration: the M1 θ matching the real event rate",
+    "testing_tuned": "Testing phase 12-31 with the set nrtool tune selected (run once)",
+    "unseen_grid_tuned": "Unseen grid scenarios with the set nrtool tune selected (run once)",
+    "real_tuned": "R1-R4 with the real-gain set nrtool tune selected (tuned_real_auto)",
 }
 
 VERDICTS: tuple[str, ...] = (
@@ -97,7 +123,10 @@ HONEST_PROTOCOL = (
     "paper on scenarios it has seen. From now on parameters are tuned only on the tuning and "
     "validation scenarios 1-11. The unseen_grid table is the clean generalisation check: its "
     "20 grid scenarios (5 per task) were drawn by a fixed rule (seed 2026) and frozen before "
-    "they were first run, were never used for tuning, and are reported once per parameter set."
+    "they were first run, were never used for tuning, and are reported once per parameter set. "
+    "The testing_tuned, unseen_grid_tuned and real_tuned tables run the same protocols with "
+    "the sets that nrtool tune chose on the tuning and validation scenarios alone; each ran "
+    "once, after the selection, with that frozen set."
 )
 
 

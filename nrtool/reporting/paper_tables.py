@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from nrtool.reporting.numeric import as_floats, finite_mean, finite_std, is_missing
+from nrtool.reporting.paper_model import table_base
 from nrtool.reporting.paper_stats import (
     bootstrap_mean_ci,
     cell_rng,
@@ -54,10 +55,13 @@ TRIAL_MEANS: tuple[tuple[str, int, str], ...] = (
 )
 
 #: Further per-trial means of some tables: (row column, run metric, decimals shown, unit). The
-#: real table carries the per-axis mean |acceleration| (the paper's safety proxy, shown there
-#: only as distributions in a figure).
+#: closed-loop tables carry the per-axis mean |acceleration| (the paper's safety proxy, shown
+#: there only as distributions in a figure).
+_ACC_MEANS = tuple((f"acc_{ax}", f"acc_{ax}_abs_mean", 3, "m/s²") for ax in "xyz")
 EXTRA_MEANS: dict[str, tuple[tuple[str, str, int, str], ...]] = {
-    "real": tuple((f"acc_{ax}", f"acc_{ax}_abs_mean", 3, "m/s²") for ax in "xyz"),
+    "real": _ACC_MEANS,
+    "testing": _ACC_MEANS,
+    "unseen_grid": _ACC_MEANS,
 }
 
 #: Tables with task-average rows ``T1`` … and an ``all`` row per variant.
@@ -211,7 +215,11 @@ def _task_label(task: Any) -> str | None:
 
 
 def trial_table(table: str, df: pd.DataFrame, n_boot: int) -> list[dict[str, Any]]:
-    """Rows of a trial table (module docstring): per scenario × variant plus pooled rows."""
+    """Rows of a trial table (module docstring): per scenario × variant plus pooled rows.
+
+    A table of :data:`~nrtool.reporting.paper_model.TABLE_LIKE` gets its base table's rows.
+    """
+    table = table_base(table)
     df = df.assign(_variant=variant_labels(table, df))
     df = df.assign(_scenario=[str(s) for s in df["scenario"]])
     vkey = _variant_key(table)

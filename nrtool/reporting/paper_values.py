@@ -35,6 +35,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from nrtool.reporting.paper_model import table_base
+
 __all__ = [
     "BASELINE_SOURCE",
     "COMPUTE_SOURCE",
@@ -204,13 +206,15 @@ def paper_value(table: str, scenario: str, variant: str, metric: str) -> PaperVa
 
     Args:
         table: table id (``testing``, ``methods_s30``, ``decoding_s25``, ``seeds_s31``,
-            ``real``; ``unseen_grid`` and the others have no paper values).
+            ``real``, or a table of ``TABLE_LIKE`` such as ``testing_tuned``; ``unseen_grid``
+            and the others have no paper values).
         scenario: scenario id (``"12"``, ``"R1"``), a task-average row (``"T1"`` … ``"T4"``) or
             ``"all"``.
         variant: ``baseline`` or the variant name (``snn``, ``M5``, ``seed-1``, ``mean M1-M5``,
             ``seeds mean`` …).
         metric: ``S``, ``N_collisions``, ``d_G``, ``l_Y`` or ``T``.
     """
+    table = table_base(table)
     if table not in ("testing", "methods_s30", "decoding_s25", "seeds_s31", "real"):
         return None
     if variant == "baseline":

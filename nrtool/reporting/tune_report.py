@@ -140,8 +140,8 @@ def _table(rep: TuneReport) -> list[str]:
     out = [
         "<table><tr><th>candidate</th><th>parameters</th><th>tuning J</th><th>validation J</th>"
         "<th>S</th><th>T [s]</th><th>l_Y [m]</th><th>acc [m/s²]</th></tr>",
-        "<tr><td>base set</td><td>–</td><td>–</td><td>–</td>"
-        + "".join(f"<td>{_f(rep.base.get(k))}</td>" for k in ("S", "T", "l_Y", "acc"))
+        "<tr><td>base set</td><td>–</td><td>–</td>"
+        + "".join(f"<td>{_f(rep.base.get(k))}</td>" for k in ("objective", "S", "T", "l_Y", "acc"))
         + "</tr>",
     ]
     for r in rep.validation:
@@ -170,11 +170,17 @@ def write_tune_report(out_dir: Path, rep: TuneReport) -> Path:
     _history(rep, out_dir / TUNE_FIGURES[0])
     _importances(rep, out_dir / TUNE_FIGURES[1])
     _validation(rep, out_dir / TUNE_FIGURES[2])
-    reg = (
-        f"registered as <code>{escape(str(rep.registered))}</code>"
-        if rep.registered is not None
-        else "not registered"
-    )
+    if rep.registered is not None:
+        reg = f"registered as <code>{escape(str(rep.registered))}</code>"
+    else:
+        sel = next((r for r in rep.validation if r["number"] == rep.selected), {})
+        bj, cj = rep.base.get("objective"), sel.get("objective")
+        stays = isinstance(bj, float) and isinstance(cj, float) and cj <= bj
+        reg = (
+            f"not registered: the base set stays best on validation (J {bj:.3f} vs {cj:.3f})"
+            if stays
+            else "not registered"
+        )
     caps = (
         "Optimisation history: tuning objective J per complete candidate, best so far.",
         "Parameter importances of the completed candidates (optuna.importance).",

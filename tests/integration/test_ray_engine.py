@@ -287,6 +287,60 @@ def test_ray_cluster_gives_the_local_pools_results(ray_cluster: Cluster, tmp_pat
     assert list((ray_cluster.scratch / SCRATCH).iterdir()) == []  # scratch removed
 
 
+TUNE_RECIPE = """name = "tune_ray"
+kind = "tune"
+seed = 0
+params = "paper-sim"
+[set]
+"motion.timeout_s" = 3.0
+[tune]
+n_trials = 3
+scenarios = "1"
+seeds = "0"
+validation = "4"
+validation_seeds = "0"
+top_k = 1
+register_as = "tune_ray_best"
+pruner = "none"
+[tune.space]
+"emulate.theta" = {low = 10.0, high = 60.0}
+"decode.pf.c_delta" = {low = 2000.0, high = 30000.0, log = true}
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.distributed
+def test_tune_on_the_cluster_gives_the_local_pools_study(
+    ray_cluster: Cluster, tmp_path: Path
+) -> None:
+    """``nrtool tune --engine ray``: the same candidates, scores and selection as the local pool."""
+    rec = tmp_path / "tune_ray.toml"
+    rec.write_text(TUNE_RECIPE)
+    docs = {}
+    for engine in ("ray", "local"):
+        out = tmp_path / engine
+        sets = tmp_path / f"sets-{engine}"
+        args = ["tune", str(rec), "-o", str(out), "--register-dir", str(sets),
+                "--jobs", "2", "--json", "-q", "--engine", engine]  # fmt: skip
+        if engine == "ray":
+            args += ["--address", ray_cluster.address]
+        res = nrtool(args, ray_cluster.env, timeout=400.0)
+        assert res.returncode == 0, res.stderr
+        assert res.stderr == ""  # no Ray banner, log lines or warnings
+        docs[engine] = json.loads(res.stdout)
+        rows = [json.loads(ln) for ln in (out / "candidates.jsonl").read_text().splitlines()]
+        assert len(rows) == 3 and all(r["state"] == "complete" for r in rows)
+        docs[f"{engine}-rows"] = rows
+    assert docs["ray"]["ran"] == docs["local"]["ran"] == 3
+    for r, loc in zip(docs["ray-rows"], docs["local-rows"], strict=True):
+        assert r["params"] == loc["params"]  # the same sampler stream
+        assert math.isclose(r["value"], loc["value"], rel_tol=1e-6, abs_tol=1e-9)
+    assert (docs["ray"]["selected"] or {}).get("number") == (docs["local"]["selected"] or {}).get(
+        "number"
+    )
+    assert list((ray_cluster.scratch / SCRATCH).iterdir()) == []  # scratch removed
+
+
 @pytest.mark.slow
 @pytest.mark.distributed
 def test_killed_worker_is_retried_and_every_run_is_there_once(

@@ -43,9 +43,10 @@ def make_plan(tmp_path: Path, name: str = "study", **tune: Any) -> TunePlan:
 class FakeEngine:
     """Metrics from the candidate's θ: success near θ = 30, T grows with the distance."""
 
-    def __init__(self, stop_at: int | None = None) -> None:
+    def __init__(self, stop_at: int | None = None, center: float = 30.0) -> None:
         self.tasks: list[TrialTask] = []
         self.stop_at = stop_at
+        self.center = center
 
     def __call__(self, tasks: Sequence[TrialTask]) -> Iterator[TrialOutcome]:
         for task in tasks:
@@ -56,8 +57,8 @@ class FakeEngine:
             theta = float(ov.get(THETA, 20.0))
             # scenario 1 is harsh for far-off θ (what the pruner should notice first)
             width = 6.0 if task.scenario == "1" else 12.0
-            s = int(abs(theta - 30.0) < width + task.seed)
-            t = 10.0 + abs(theta - 30.0) / 10.0
+            s = int(abs(theta - self.center) < width + task.seed)
+            t = 10.0 + abs(theta - self.center) / 10.0
             metrics = {"S": s, "T": t, "l_Y": 1.0, "acc_mean": 0.5, "d_G": 0.01,
                        "N_collisions": 1 - s, "reason": "goal"}  # fmt: skip
             yield TrialOutcome(task.candidate, task.scenario, task.seed, metrics)
@@ -217,6 +218,31 @@ def test_select_register_and_resolve(tmp_path: Path, monkeypatch: pytest.MonkeyP
     run_tune(plan, FakeEngine(), register_dir=sets, force=True)
     with pytest.raises(WriterError, match="hand-registered"):
         run_tune(make_plan(tmp_path, register_as="paper-sim"), FakeEngine(), register_dir=sets)
+
+
+def test_a_base_set_that_stays_best_is_not_replaced(tmp_path: Path) -> None:
+    """The base set takes part in the selection: nothing better found, nothing registered."""
+    sets = tmp_path / "recipes"
+    engine = FakeEngine(center=20.0)  # the optimum is paper-sim's own θ = 20
+    result = run_tune(make_plan(tmp_path), engine, register_dir=sets)
+    assert not result.beats_base and result.registered is None
+    assert not (sets / "fake_tuned.toml").exists()
+    val = json.loads((result.plan.out_dir / "validation.json").read_text())
+    assert val["beats_base"] is False and val["register_if"] == "beats_base"
+    assert val["base"]["objective"] == pytest.approx(val["base"]["S"]) == 1.0
+    assert result.selected["objective"] < val["base"]["objective"]
+    assert "the base set stays best on validation" in result.report.read_text()
+    # register_if = "always" registers the best candidate anyway and says it lost
+    always = make_plan(tmp_path, "always", register_if="always")
+    assert always.study_hash == result.plan.study_hash  # the rule does not change the study
+    res2 = run_tune(always, FakeEngine(center=20.0), register_dir=sets)
+    assert res2.registered == sets / "fake_tuned.toml"
+    prov = load_toml(sets / "fake_tuned.toml")["provenance"]
+    assert prov["beats_base"] is False and prov["base_validation_objective"] == 1.0
+    # the usual case: a better candidate is registered with beats_base = true
+    res3 = run_tune(make_plan(tmp_path, "better"), FakeEngine(), register_dir=tmp_path / "s3")
+    assert res3.beats_base and res3.registered is not None
+    assert load_toml(res3.registered)["provenance"]["beats_base"] is True
 
 
 def test_report_page_written(tmp_path: Path) -> None:

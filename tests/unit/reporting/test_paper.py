@@ -318,6 +318,47 @@ def test_results_json_schema_and_not_run_tables(testing_dir: Path, tmp_path: Pat
     assert "Honest protocol" in (out / "index.html").read_text()
 
 
+def test_tuned_tables_share_the_layout_of_their_base_table(
+    testing_dir: Path, tmp_path: Path
+) -> None:
+    """testing_tuned / unseen_grid_tuned: the base table's rows, paper values and figures."""
+    runs = make_testing_runs({"12": ([0, 0], [1, 1, 1, 1]), "17": ([0], [0, 1])})
+    for r in runs:
+        r["extra_metrics"] = {"acc_x_abs_mean": 0.5}
+    tuned = recipe_dir(tmp_path / "runs" / "testing_tuned", "paper-testing_tuned", runs)
+    grid = recipe_dir(
+        tmp_path / "runs" / "grid_tuned",
+        "paper-unseen_grid_tuned",
+        make_testing_runs({"t1-empty-box-red": ([0], [1, 0])}),
+    )
+    real = recipe_dir(
+        tmp_path / "runs" / "real_tuned",
+        "paper-real_tuned",
+        make_testing_runs({"R1": ([0], [1, 1, 0])}),
+    )
+    rep = build(testing_dir, tuned, grid, real)
+    assert row(rep.tables["real_tuned"], scenario="R1", variant="snn")["paper_S"] == 90.0
+    base = row(rep.tables["testing"], scenario="12", variant="snn")
+    r = row(rep.tables["testing_tuned"], scenario="12", variant="snn")
+    assert (r["n"], r["k"], r["S"]) == (4, 4, 100.0)
+    assert r["paper_S"] == base["paper_S"] == 95.0 and r["verdict"] == "paper inside CI"
+    assert r["acc_x"] == pytest.approx(0.5) and "acc_x" in base  # the safety proxy column
+    assert row(rep.tables["testing_tuned"], scenario="T2", variant="snn")["paper_S"] == 61.0
+    g = row(rep.tables["unseen_grid_tuned"], scenario="T1", variant="snn")
+    assert (g["n"], g["k"], g["paper_S"]) == (2, 1, None)
+    assert rep.status("testing_tuned") == rep.status("unseen_grid_tuned") == "ok"
+    out = tmp_path / "out"
+    write_paper_report(rep, out)
+    man = json.loads((out / "results.json").read_text())["manifest"]["tables"]
+    assert "testing_tuned_success.png" in man["testing_tuned"]["figures"]
+    assert "unseen_grid_tuned_tasks.png" in man["unseen_grid_tuned"]["figures"]
+    assert "real_tuned_metrics.png" in man["real_tuned"]["figures"]
+    assert "testing_success.png" in man["testing"]["figures"]
+    assert (out / "testing_tuned_success.png").is_file()
+    md = to_markdown(rep)
+    assert "(`testing_tuned`)" in md and "acc_x" in md
+
+
 def test_markdown_and_latex(testing_dir: Path) -> None:
     rep = build(testing_dir)
     md = to_markdown(rep)
