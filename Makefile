@@ -86,9 +86,11 @@ reproduce-quick: $(STAMP)  ## every paper recipe's quick variant + nrtool report
 	$(call paper_runs,--quick)
 	$(NRTOOL) report paper --quick recipes/paper/*.toml -o reports/paper-quick --force
 
-reproduce: $(STAMP)  ## the paper's full protocol (≈ 2700 runs) + nrtool report paper into reports/paper/
+# The report also lists and copies the nrtool tune studies found under reports/runs/tune_*
+# (nrtool tune recipes/tune_task1.toml and recipes/tune_real.toml register the tuned sets).
+reproduce: $(STAMP)  ## the paper's full protocol (≈ 4000 runs) + nrtool report paper into reports/paper/
 	$(call paper_runs,)
-	$(NRTOOL) report paper recipes/paper/*.toml -o reports/paper --force
+	$(NRTOOL) report paper recipes/paper/*.toml $(wildcard reports/runs/tune_*) -o reports/paper --force
 	$(PY) -m nrtool.reporting.readme README.md reports/paper/tables.md
 
 browser:  ## Debian's Chromium for the report's browser test (slow tests), when missing

@@ -195,7 +195,8 @@ def load_params(spec: str | Path | None) -> dict[str, Any]:
         return PARAMETER_SETS[text]
     p = Path(text)
     if p.suffix.lower() == ".toml" or p.exists():
-        return load_toml(p)
+        # a registered set given by its path reads as by its name: [provenance] is no parameter
+        return {k: v for k, v in load_toml(p).items() if k != _PROVENANCE}
     names = ", ".join(sorted(PARAMETER_SETS))
     msg = f"--params {text!r}: not a parameter set ({names}) or a TOML file"
     raise ConfigError(msg)

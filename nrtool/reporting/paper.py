@@ -139,7 +139,14 @@ if TYPE_CHECKING:
 __all__ = ["OUTPUT_NAMES", "build_paper_report", "write_paper_report"]
 
 #: What :func:`write_paper_report` writes into OUT_DIR (``--force`` replaces them).
-OUTPUT_NAMES: tuple[str, ...] = ("index.html", "tables.md", "tables.tex", "results.json", "*.png")
+OUTPUT_NAMES: tuple[str, ...] = (
+    "index.html",
+    "tables.md",
+    "tables.tex",
+    "results.json",
+    "*.png",
+    "tune",
+)
 
 
 def build_paper_report(

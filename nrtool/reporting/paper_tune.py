@@ -2,18 +2,21 @@
 
 A study directory holds ``tune.json`` (recipe, study name), ``validation.json`` (the validation
 table and the selected candidate) and ``tune.html`` (the study's own page). The paper report
-lists each study it finds with what was selected on validation, next to the base set, and links
-its page; it never opens the study database.
+lists each study it finds with what was selected on validation, next to the base set, copies
+its page (with the page's figures) into ``<report>/tune/<study>/`` and links the copy; it never
+opens the study database.
 """
 
 from __future__ import annotations
 
-import os
+import re
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+from nrtool.core.atomic import write_atomic
 from nrtool.reporting.paper_sources import read_json_object
+from nrtool.reporting.tune_report import TUNE_FIGURES
 
 __all__ = ["find_tune_studies", "tune_links"]
 
@@ -67,11 +70,34 @@ def find_tune_studies(paths: Iterable[Path]) -> list[dict[str, Any]]:
     return [s for d in sorted(dirs) if (s := _study(d)) is not None]
 
 
+def _copy_page(page: Path, dest: Path) -> Path | None:
+    """Copy ``tune.html`` and its figures into ``dest`` (atomic per file); None if unreadable."""
+    try:
+        files = {page.name: page.read_bytes()}
+        for name in TUNE_FIGURES:
+            if (page.parent / name).is_file():
+                files[name] = (page.parent / name).read_bytes()
+    except OSError:
+        return None
+    dest.mkdir(parents=True, exist_ok=True)
+    for name, data in files.items():
+        write_atomic(dest / name, lambda fh, data=data: fh.write(data))
+    return dest / page.name
+
+
 def tune_links(studies: list[dict[str, Any]], out_dir: Path) -> list[tuple[str, str]]:
-    """``(href relative to out_dir, one-line summary)`` per study with a page."""
+    """``(href relative to out_dir, one-line summary)`` per study with a page.
+
+    The page and its figures are copied to ``out_dir/tune/<study>/`` so that the report folder
+    stands alone (the study directories live under the ignored ``reports/runs/``).
+    """
     out: list[tuple[str, str]] = []
     for s in studies:
         if s["page"] is None:
+            continue
+        name = re.sub(r"[^A-Za-z0-9._-]+", "_", f"{s['recipe']}-{s['study']}").strip("._-")
+        copied = _copy_page(Path(s["page"]), out_dir / "tune" / name)
+        if copied is None:
             continue
         sel, base = s["selected"] or {}, s["base"]
         summary = (
@@ -79,5 +105,5 @@ def tune_links(studies: list[dict[str, Any]], out_dir: Path) -> list[tuple[str, 
             f"#{sel.get('number')} on {s['selected_on']}: S {sel.get('S')}, T {sel.get('T')} s "
             f"(base set: S {base.get('S')}, T {base.get('T')} s)"
         )
-        out.append((os.path.relpath(s["page"], out_dir), summary))
+        out.append((copied.relative_to(out_dir).as_posix(), summary))
     return out

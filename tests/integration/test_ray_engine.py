@@ -338,7 +338,8 @@ def test_tune_on_the_cluster_gives_the_local_pools_study(
     assert (docs["ray"]["selected"] or {}).get("number") == (docs["local"]["selected"] or {}).get(
         "number"
     )
-    assert list((ray_cluster.scratch / SCRATCH).iterdir()) == []  # scratch removed
+    scratch = ray_cluster.scratch / SCRATCH  # tune's workers write nothing: none, or empty
+    assert not scratch.exists() or list(scratch.iterdir()) == []
 
 
 @pytest.mark.slow

@@ -128,7 +128,10 @@ def test_tuned_recipe_matches_the_registered_set():
             continue
         recipe = REPO / "recipes" / f"{name}.toml"
         with recipe.open("rb") as fh:
-            assert tomllib.load(fh) == PARAMETER_SETS[name]
+            raw = tomllib.load(fh)
+        prov = raw.pop("provenance", None)  # how a tuned set was found, not a parameter
+        assert prov is None or prov["tool"] == "nrtool tune"
+        assert raw == PARAMETER_SETS[name]
         assert load_params(recipe) == PARAMETER_SETS[name]
         resolve_params(recipe)  # validates
 

@@ -43,9 +43,18 @@ FROZEN = {
 }
 
 
+def tuned_names() -> list[str]:
+    """The sets ``nrtool tune`` registered in recipes/ (besides the frozen hand-made ones)."""
+    return [n for n in ps.PARAMETER_SETS if n not in ps.PARAMETER_SET_FILES]
+
+
 def test_every_set_keeps_its_values_and_order() -> None:
-    assert list(ps.PARAMETER_SETS) == list(FROZEN)
-    assert len(ps.PARAMETER_SETS) == len(FROZEN)
+    hand = [n for n in ps.PARAMETER_SETS if n in ps.PARAMETER_SET_FILES]
+    assert hand == list(FROZEN)
+    assert len(ps.PARAMETER_SETS) == len(FROZEN) + len(tuned_names())
+    for name in tuned_names():  # a tuned set says how it was found
+        with ps.parameter_set_path(name).open("rb") as fh:
+            assert tomllib.load(fh)["provenance"]["tool"] == ps.TUNE_TOOL
     for name, values in FROZEN.items():
         assert ps.PARAMETER_SETS[name] == values, name
         assert ps.load_params(name) == values, name
@@ -57,7 +66,9 @@ def test_the_values_come_from_the_recipe_files() -> None:
         path = ps.parameter_set_path(name)
         assert path.parent == REPO / "recipes" == ps.RECIPES_DIR
         with path.open("rb") as fh:
-            assert tomllib.load(fh) == ps.PARAMETER_SETS[name]
+            raw = tomllib.load(fh)
+        raw.pop("provenance", None)  # a tuned set's record of its study, not a parameter
+        assert raw == ps.PARAMETER_SETS[name]
     assert ps.parameter_set_path("default") == ps.parameter_set_path("spec-defaults")
 
 
@@ -74,7 +85,7 @@ def test_lookups_are_copies_and_names_need_no_file() -> None:
 
 def test_every_set_validates_and_records_its_renderer() -> None:
     resolved = ps.validate_parameter_sets()
-    assert set(resolved) == set(FROZEN)
+    assert set(resolved) == set(FROZEN) | set(tuned_names())
     assert resolved["paper-real"].loop.motion.pid.kp == 2.0
     for name in FROZEN:
         assert renderer_label(name) == renderer_label(None)  # no set changes the renderer

@@ -890,5 +890,7 @@ def test_tune_studies_under_the_inputs_are_listed_and_linked(
     assert st["selected"]["number"] == 7 and st["selected"]["params"] == {"emulate.theta": 31}
     assert st["base"]["S"] == 0.5
     page = (out / "index.html").read_text()
-    assert 'href="../runs/tune_task1/abc/tune.html"' in page
+    # the page is copied into the report folder, which stands alone
+    assert 'href="tune/tune_task1-tune-abc/tune.html"' in page
+    assert (out / "tune" / "tune_task1-tune-abc" / "tune.html").read_text() == "<html></html>"
     assert "120 candidates; selected #7 on validation 4-11" in page
