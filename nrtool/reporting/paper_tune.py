@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import re
 from collections.abc import Iterable
+from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 from nrtool.core.atomic import write_atomic
 from nrtool.reporting.paper_sources import read_json_object
@@ -81,8 +82,12 @@ def _copy_page(page: Path, dest: Path) -> Path | None:
         return None
     dest.mkdir(parents=True, exist_ok=True)
     for name, data in files.items():
-        write_atomic(dest / name, lambda fh, data=data: fh.write(data))
+        write_atomic(dest / name, partial(_write_bytes, data))
     return dest / page.name
+
+
+def _write_bytes(data: bytes, fh: IO[bytes]) -> None:
+    fh.write(data)
 
 
 def tune_links(studies: list[dict[str, Any]], out_dir: Path) -> list[tuple[str, str]]:
