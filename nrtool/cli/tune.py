@@ -101,7 +101,7 @@ def _summary(result: TuneResult) -> None:
         f"{c['complete']} complete, {c['pruned']} pruned, {c['fail']} failed "
         f"({result.state.ran} run now) in {result.wall_s:.1f} s; selected #"
         f"{result.selected['number']}, {reg}; report {result.report}",
-        highlight=False, soft_wrap=True,
+        highlight=False, soft_wrap=True, markup=False,
     )  # fmt: skip
 
 
