@@ -60,6 +60,7 @@ def test_example_study_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[
     prov = load_toml(sets / "tune_example_best.toml")["provenance"]
     assert prov["tool"] == "nrtool tune" and prov["n_candidates"] == 4
     assert prov["selected_on"] == "validation 4" and prov["trial"] == doc["selected"]["number"]
+    assert prov["beats_base"] is doc["beats_base"]  # register_if = "always": either way
     # a second call finds the study finished: no new candidate, the same selection
     assert cli([*args, "--force"]) == 0
     again = json.loads(capsys.readouterr().out)
