@@ -220,7 +220,9 @@ def test_select_register_and_resolve(tmp_path: Path, monkeypatch: pytest.MonkeyP
         run_tune(make_plan(tmp_path, register_as="paper-sim"), FakeEngine(), register_dir=sets)
 
 
-def test_a_base_set_that_stays_best_is_not_replaced(tmp_path: Path) -> None:
+def test_a_base_set_that_stays_best_is_not_replaced(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     """The base set takes part in the selection: nothing better found, nothing registered."""
     sets = tmp_path / "recipes"
     engine = FakeEngine(center=20.0)  # the optimum is paper-sim's own θ = 20
@@ -232,6 +234,13 @@ def test_a_base_set_that_stays_best_is_not_replaced(tmp_path: Path) -> None:
     assert val["base"]["objective"] == pytest.approx(val["base"]["S"]) == 1.0
     assert result.selected["objective"] < val["base"]["objective"]
     assert "the base set stays best on validation" in result.report.read_text()
+    from nrtool.cli.tune import _summary, result_json
+
+    _summary(result)  # the command's closing line names the reason and the way out, verbatim
+    out = " ".join(capsys.readouterr().out.split())
+    assert "not registered: the base set paper-sim stays best on validation" in out
+    assert '[tune] register_if = "always" registers the best candidate anyway' in out
+    assert result_json(result)["beats_base"] is False and result_json(result)["registered"] is None
     # register_if = "always" registers the best candidate anyway and says it lost
     always = make_plan(tmp_path, "always", register_if="always")
     assert always.study_hash == result.plan.study_hash  # the rule does not change the study
