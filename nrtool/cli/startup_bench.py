@@ -167,7 +167,7 @@ def _row(
         "runs": len(ours),
         "baseline": baseline,
         "baseline_wall_s": round(base_wall, 4),
-        "ratio": round(base_wall / wall, 3) if wall > 0 else None,
+        "ratio": float(f"{base_wall / wall:.4g}") if wall > 0 else None,
         "interpreter_wall_s": round(interp_wall, 4),
         "overhead_s": round(wall - interp_wall, 4),
         "goal_s": goal,

@@ -75,3 +75,20 @@ def test_clip_is_generated_without_the_datasets(
     finally:
         cap.release()
     assert (n, size) == (60, (320, 240))
+
+
+def test_a_small_ratio_keeps_its_significant_digits() -> None:
+    # CI once measured 0.0359 s against 2.0634 s: a ratio rounded to three decimals (0.017) was
+    # 2.3 % off the times it came from; the row keeps four significant digits.
+    row = startup_bench._row(
+        "emulate",
+        "nrtool emulate x",
+        None,
+        "python -c pass",
+        2.1,
+        [2.0634] * 3,
+        [0.0359] * 3,
+        [0.03] * 3,
+        None,
+    )
+    assert math.isclose(row["ratio"], 0.0359 / 2.0634, rel_tol=1e-3)
