@@ -46,7 +46,7 @@ __all__ = [
 #: Candidate number of the base set's trials.
 BASE = -1
 #: The metrics a trial returns (those the objective and the tables use).
-TRIAL_KEYS = ("S", "T", "l_Y", "acc_mean", "d_G", "N_collisions", "reason")
+TRIAL_KEYS = ("S", "T", "l_Y", "acc_mean", "d_G", "N_collisions", "reason", "d_obs_min")
 
 
 @dataclass(frozen=True, slots=True)
@@ -79,8 +79,8 @@ class TrialOutcome:
         scenario: the task's scenario id.
         seed: the task's seed.
         metrics: :data:`TRIAL_KEYS` of :func:`~nrtool.metrics.trajectory.trial_metrics`
-            (S 0/1, T [s], l_Y [m], acc_mean [m/s²], d_G [m], N_collisions, reason); empty on
-            error.
+            (S 0/1, T [s], l_Y [m], acc_mean [m/s²], d_G [m], N_collisions, reason,
+            d_obs_min [m] or None); empty on error.
         error: one line, or None.
     """
 

@@ -248,8 +248,8 @@ def run_tune(
                 "date": now_utc(),
                 "git": git_text(),
                 "validation": {
-                    str(r["number"]): {k: r[k] for k in ("objective", "S", "T", "l_Y", "acc")
-                                       if r.get(k) is not None}
+                    str(r["number"]): {k: r[k] for k in ("objective", "S", "T", "l_Y", "acc",
+                                                        "d_obs") if r.get(k) is not None}
                     for r in rows
                 },
             }  # fmt: skip

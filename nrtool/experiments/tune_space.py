@@ -29,11 +29,13 @@ A tune recipe (run by ``nrtool tune RECIPE``, :mod:`nrtool.experiments.tune`)::
     w_t = 0.01
     w_ly = 0.01
     w_acc = 0.01
+    w_clear = 0.0                     # margin to the obstacle (default 0)
 
 **Objective** (:func:`objective`), maximised: success first, then the paper's secondary
 criteria relative to the base set run on the same trials::
 
     J = S − w_t·c(T/T_base − 1) − w_ly·c(l_Y/l_base − 1) − w_acc·c(acc/acc_base − 1)
+          + w_clear·c(d_obs/d_obs_base − 1)
 
 ``S`` is the success rate over the trials, ``T``, ``l_Y`` and ``acc`` the means over the same
 trials of the execution time [s], the path length [m] and the mean |acceleration| [m/s²] of
@@ -41,6 +43,12 @@ the end effector (the safety proxy), each trial counted (a failed trial's T is i
 ``c`` clips to [−1, 1]. With the default weights the secondary terms add up to at most ±0.03,
 less than one success in up to 33 trials, so a candidate with more successes always wins and
 the ratios only break ties between equal success counts (faster, shorter, smoother first).
+``d_obs`` is the mean closest approach of the tool to the obstacle's centre (``d_obs_min`` of
+:func:`~nrtool.metrics.trajectory.trial_metrics`); ``w_clear`` (default 0) rewards margin.
+Why it exists: with T and l_Y alone, a study whose candidates saturate the tuning scenarios
+prefers the shortest detour, i.e. the one that grazes the obstacle (issue 13, study 1), and
+such a set generalises worst. Keep ``w_t + w_ly + w_acc + w_clear`` below 1/n (n trials) for
+success to stay first.
 
 The testing scenarios (role ``testing``, :mod:`nrtool.experiments.scenarios`) are refused
 anywhere in a tune recipe (:func:`check_scenarios`): tuning never touches them; so are the
@@ -110,12 +118,15 @@ class ObjectiveRule(StageConfig):
         w_t: weight of T/T_base − 1 (execution time).
         w_ly: weight of l_Y/l_base − 1 (path length).
         w_acc: weight of acc/acc_base − 1 (mean |acceleration|, the safety proxy).
+        w_clear: weight of d_obs/d_obs_base − 1 (closest approach to the obstacle), *added*:
+            a larger margin ranks higher. Default 0 (the rule before it existed).
     """
 
     rule: Literal["success-then-ratios"] = "success-then-ratios"
     w_t: float = Field(0.01, ge=0, le=1, allow_inf_nan=False)
     w_ly: float = Field(0.01, ge=0, le=1, allow_inf_nan=False)
     w_acc: float = Field(0.01, ge=0, le=1, allow_inf_nan=False)
+    w_clear: float = Field(0.0, ge=0, le=1, allow_inf_nan=False)
 
 
 class TuneOptions(StageConfig):
@@ -332,6 +343,9 @@ class Score:
         T: mean execution time [s].
         l_y: mean path length l_Y [m].
         acc: mean of the trials' mean |acceleration| [m/s²].
+        d_obs: mean closest approach of the tool to the obstacle's centre [m] over the trials
+            that have it (``d_obs_min``); None when none has (rows of studies made before
+            the metric existed, or scenes without an obstacle).
     """
 
     n: int
@@ -339,14 +353,18 @@ class Score:
     T: float
     l_y: float
     acc: float
+    d_obs: float | None = None
 
-    def as_dict(self) -> dict[str, float]:
+    def as_dict(self) -> dict[str, float | None]:
         """JSON-ready."""
-        return {"n": self.n, "S": self.S, "T": self.T, "l_Y": self.l_y, "acc": self.acc}
+        return {
+            "n": self.n, "S": self.S, "T": self.T, "l_Y": self.l_y, "acc": self.acc,
+            "d_obs": self.d_obs,
+        }  # fmt: skip
 
 
 def score_rows(rows: Sequence[Mapping[str, Any]]) -> Score:
-    """Means of ``S``, ``T``, ``l_Y`` and ``acc_mean`` over trial metric rows (``trial_metrics``).
+    """Means of ``S``, ``T``, ``l_Y``, ``acc_mean`` and ``d_obs_min`` over trial metric rows.
 
     Raises:
         ValueError: no rows.
@@ -359,11 +377,13 @@ def score_rows(rows: Sequence[Mapping[str, Any]]) -> Score:
     def mean(key: str) -> float:
         return float(sum(float(r[key]) for r in rows) / n)
 
-    return Score(n, mean("S"), mean("T"), mean("l_Y"), mean("acc_mean"))
+    d = [float(r["d_obs_min"]) for r in rows if r.get("d_obs_min") is not None]
+    d_obs = float(sum(d) / len(d)) if d else None
+    return Score(n, mean("S"), mean("T"), mean("l_Y"), mean("acc_mean"), d_obs)
 
 
-def _ratio_term(value: float, base: float) -> float:
-    if not base > 0 or not math.isfinite(value):
+def _ratio_term(value: float | None, base: float | None) -> float:
+    if value is None or base is None or not base > 0 or not math.isfinite(value):
         return 0.0  # no reference (a zero-length base path): the term cannot rank
     return max(-1.0, min(1.0, value / base - 1.0))
 
@@ -375,4 +395,5 @@ def objective(score: Score, base: Score, rule: ObjectiveRule) -> float:
         - rule.w_t * _ratio_term(score.T, base.T)
         - rule.w_ly * _ratio_term(score.l_y, base.l_y)
         - rule.w_acc * _ratio_term(score.acc, base.acc)
+        + rule.w_clear * _ratio_term(score.d_obs, base.d_obs)
     )

@@ -8,6 +8,11 @@ Samples ``(t_k, y_k)``, k = 0 … n−1, at the metrics rate (the control rate b
   (EE body, obstacle) pairs; a pair overlapping at the first sample counts as one onset. The
   number of overlapping samples and the overlap duration are reported too (A27);
 * ``d_G = ‖y_{n−1} − g‖₂``; ``S = 1`` iff ``N_collisions = 0`` and ``d_G < δ_g``;
+* ``d_obs_min = min_k ‖y_k − o_k‖₂``, the closest approach of the tool point to the (first)
+  obstacle's centre [m]; None without an obstacle. Not in the paper: a margin for ranking
+  trials that all succeed (``nrtool tune``'s clearance term), which the collision count
+  cannot do. Centre distance, not surface distance: comparable across candidates on the same
+  scenario, since the obstacle is the same;
 * per-axis velocities ``ẏ`` and accelerations ``ÿ`` by finite differences (first and second),
   their magnitudes, mean/max speed and the time fraction above 0.25 m/s (ISO 10218 reduced
   speed);
@@ -33,6 +38,7 @@ __all__ = [
     "ISO_REDUCED_SPEED",
     "METRICS",
     "accelerations",
+    "closest_approach",
     "collision_onsets",
     "distance_to_goal",
     "execution_time",
@@ -122,6 +128,18 @@ def distance_to_goal(y: ArrayLike, goal: ArrayLike) -> float:
     """``d_G = ‖y[-1] − g‖`` [m]; y (n, 3), goal (3,) metres."""
     a = _y(y)
     return float(np.linalg.norm(a[-1] - np.asarray(goal, dtype=np.float64)))
+
+
+def closest_approach(y: ArrayLike, obstacle: ArrayLike) -> float | None:
+    """min_k ‖y_k − o_k‖₂ [m] over the samples with a finite obstacle centre; None if none.
+
+    Args:
+        y: float64 (n, 3), EE positions [m].
+        obstacle: float64 (n, 3), obstacle centre per sample [m] (NaN rows: no obstacle).
+    """
+    d = np.linalg.norm(_y(y) - np.asarray(obstacle, dtype=np.float64).reshape(-1, 3), axis=1)
+    d = d[np.isfinite(d)]
+    return float(d.min()) if d.size else None
 
 
 def success(n_collisions: int, d_g: float, delta_g: float = 0.03) -> bool:
@@ -235,6 +253,7 @@ def trial_metrics(
         "overlap_samples": overlap_samples(traj.overlap),
         "overlap_duration_s": overlap_duration(t, traj.overlap),
         "d_G": d_g,
+        "d_obs_min": closest_approach(y, traj.obstacle),
         "S": int(success(n_col, d_g, delta_g)),
         "reason": traj.reason,
         "n_samples": len(traj),

@@ -22,7 +22,7 @@ from nrtool.reporting.tune_report import TUNE_FIGURES
 __all__ = ["find_tune_studies", "tune_links"]
 
 #: validation figures carried into the report (per candidate and for the base set)
-_FIGURES = ("S", "T", "l_Y", "acc", "n")
+_FIGURES = ("S", "T", "l_Y", "acc", "d_obs", "n")
 
 
 def _study(directory: Path) -> dict[str, Any] | None:

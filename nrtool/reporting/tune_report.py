@@ -136,21 +136,25 @@ def _f(v: Any, digits: int = 3) -> str:
     return f"{v:.{digits}g}" if isinstance(v, float) else escape(str(v if v is not None else "–"))
 
 
+#: the validation table's score columns (d_obs: mean closest approach to the obstacle)
+_COLUMNS = ("objective", "S", "T", "l_Y", "acc", "d_obs")
+
+
 def _table(rep: TuneReport) -> list[str]:
     out = [
         "<table><tr><th>candidate</th><th>parameters</th><th>tuning J</th><th>validation J</th>"
-        "<th>S</th><th>T [s]</th><th>l_Y [m]</th><th>acc [m/s²]</th></tr>",
+        "<th>S</th><th>T [s]</th><th>l_Y [m]</th><th>acc [m/s²]</th><th>d_obs [m]</th></tr>",
         "<tr><td>base set</td><td>–</td><td>–</td>"
-        + "".join(f"<td>{_f(rep.base.get(k))}</td>" for k in ("objective", "S", "T", "l_Y", "acc"))
+        + "".join(f"<td>{_f(rep.base.get(k))}</td>" for k in _COLUMNS)
         + "</tr>",
     ]
     for r in rep.validation:
         cls = ' class="selected"' if r["number"] == rep.selected else ""
         params = ", ".join(f"{k}={_f(v, 4)}" for k, v in r["params"].items())
         cells = (
-            [_f(r.get(k)) for k in ("objective", "S", "T", "l_Y", "acc")]
+            [_f(r.get(k)) for k in _COLUMNS]
             if r.get("objective") is not None
-            else [f"error: {escape(str(r.get('error')))}", "", "", "", ""]
+            else [f"error: {escape(str(r.get('error')))}", *[""] * (len(_COLUMNS) - 1)]
         )
         out.append(
             f"<tr{cls}><td>#{r['number']}</td><td>{escape(params)}</td><td>{_f(r['tuning'])}</td>"

@@ -17,7 +17,7 @@ from nrtool.experiments.recipe import expand_recipe, recipe_from_dict
 from nrtool.experiments.tune import finished_trials, open_study, run_study, study_dir
 from nrtool.experiments.tune_plan import BASE, TrialOutcome, TrialTask, TunePlan, plan_tune
 from nrtool.experiments.tune_select import importances, run_tune
-from nrtool.experiments.tune_space import ObjectiveRule, Score, objective, parse_space
+from nrtool.experiments.tune_space import ObjectiveRule, Score, objective, parse_space, score_rows
 from nrtool.reporting.tune_report import TUNE_FIGURES
 
 THETA = "emulate.theta"
@@ -137,6 +137,30 @@ def test_objective_success_first() -> None:
     assert objective(one_more, base, rule) > objective(fewer, base, rule)
     same_s_faster = Score(9, 0.5, 9.0, 1.0, 0.5)
     assert objective(same_s_faster, base, rule) == pytest.approx(0.5 + 0.01 * 0.1)
+
+
+def test_the_clearance_term_rewards_margin_and_never_beats_a_success() -> None:
+    base = Score(18, 15 / 18, 10.0, 1.0, 0.5, 0.15)
+    rule = ObjectiveRule(w_t=0.005, w_ly=0.005, w_acc=0.005, w_clear=0.02)
+    grazing = Score(18, 1.0, 8.0, 0.8, 0.5, 0.10)  # faster, shorter, closer
+    wide = Score(18, 1.0, 10.0, 1.0, 0.5, 0.18)
+    assert objective(wide, base, rule) > objective(grazing, base, rule)
+    assert objective(wide, base, rule) == pytest.approx(1.0 + 0.02 * 0.2)
+    # without the term (the default) the grazing detour wins, as in issue 13's study 1
+    assert objective(grazing, base, ObjectiveRule()) > objective(wide, base, ObjectiveRule())
+    one_less = Score(18, 17 / 18, 100.0, 10.0, 5.0, 1.0)
+    worst_full = Score(18, 1.0, 100.0, 10.0, 5.0, 0.0)
+    assert objective(worst_full, base, rule) > objective(one_less, base, rule)
+    # rows without d_obs_min (studies made before the metric) leave the term out
+    old = score_rows([{"S": 1, "T": 9.0, "l_Y": 1.0, "acc_mean": 0.5}])
+    assert old.d_obs is None
+    assert objective(old, base, rule) == pytest.approx(1.0 + 0.005 * 0.1)
+    rows = [
+        {"S": 1, "T": 9.0, "l_Y": 1.0, "acc_mean": 0.5, "d_obs_min": 0.1},
+        {"S": 0, "T": 9.0, "l_Y": 1.0, "acc_mean": 0.5, "d_obs_min": None},
+        {"S": 1, "T": 9.0, "l_Y": 1.0, "acc_mean": 0.5, "d_obs_min": 0.3},
+    ]
+    assert score_rows(rows).d_obs == pytest.approx(0.2)
 
 
 def test_same_seed_same_candidates(tmp_path: Path) -> None:

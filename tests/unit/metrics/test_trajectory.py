@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given
@@ -8,6 +10,7 @@ from nrtool.core.trajectory import Trajectory
 from nrtool.metrics import (
     METRICS,
     accelerations,
+    closest_approach,
     collision_onsets,
     distance_to_goal,
     execution_time,
@@ -113,6 +116,18 @@ def test_trial_metrics_and_registry():
         assert isinstance(METRICS.get(name)(tr), float)
     assert METRICS.get("N_collisions")(tr) == 1.0
     assert distance_to_goal(y, [0.11, 0, 0]) == pytest.approx(0.01)
+    assert m["d_obs_min"] is None  # no obstacle in the scene
+
+
+def test_closest_approach_follows_a_moving_obstacle():
+    t = np.arange(5) * 0.1
+    y = np.zeros((5, 3))
+    # the obstacle passes 0.2 m from the tool at sample 2, farther before and after
+    ob = np.array([[0.4, 0.2, 0], [0.2, 0.2, 0], [0.0, 0.2, 0], [-0.2, 0.2, 0], [np.nan] * 3])
+    assert closest_approach(y, ob) == pytest.approx(0.2)
+    assert closest_approach(y, np.full((5, 3), np.nan)) is None
+    tr = dataclasses.replace(_traj(t, y), obstacle=ob)
+    assert trial_metrics(tr)["d_obs_min"] == pytest.approx(0.2)
 
 
 positions = arrays(
