@@ -36,6 +36,10 @@ table of that discrete distribution (each level's probability exact to 2⁻¹⁶
 from the generator's raw 64-bit output, and added with the RGB → BGR flip and the clip in one
 compiled pass: ≈ 1 ms instead of ≈ 8 ms per 320×240 frame for float64 normals (the table is
 built once per σ).
+
+Tone curve: ``contrast`` g ≠ 1 maps every rendered value through ``128 + g·(v − 128)``
+(:func:`tone_table`, a 256-entry lookup inside the same pass) before the noise; g = 1 (default)
+leaves the frames bit-identical to before the option existed.
 """
 
 from __future__ import annotations
@@ -66,6 +70,7 @@ __all__ = [
     "frames_to_stream",
     "rounded_noise_table",
     "start_renderer",
+    "tone_table",
 ]
 
 Renderer = Literal["raster", "tiny", "egl"]
@@ -87,6 +92,10 @@ class CameraConfig(StageConfig):
     near: float = Field(0.1, gt=0, description="near clip plane [m]")
     far: float = Field(100.0, gt=0, description="far clip plane [m]")
     noise_std: float = Field(0.007, ge=0, description="Gaussian pixel noise σ (0–1 scale)")
+    contrast: float = Field(
+        1.0, gt=0, le=10, allow_inf_nan=False,
+        description="tone-curve gain about mid-grey: v → 128 + g·(v − 128), before the noise",
+    )  # fmt: skip
     shadow: bool = Field(False, description="TinyRenderer shadows (≈2× cost)")
     renderer: Renderer = Field(
         "raster",
@@ -147,6 +156,7 @@ class WristCamera:
             raise SimError(msg)
         self._raster = raster
         self._noise = rounded_noise_table(c.noise_std * 255.0) if c.noise_std > 0 else None
+        self._tone = tone_table(c.contrast)
 
     def eye(
         self, tool_pos: NDArray[np.float64], tool_rot: NDArray[np.float64]
@@ -199,25 +209,60 @@ class WristCamera:
                 )  # fmt: skip
             img = np.asarray(rgba, dtype=np.uint8).reshape(c.height, c.width, 4)
         if self._noise is None:
-            return np.ascontiguousarray(img[..., 2::-1])
+            bgr = img[..., 2::-1]
+            return np.ascontiguousarray(bgr if self._tone is None else self._tone[bgr])
         gen = self.rng if rng is None else rng
         # raw 64-bit draws, four uniform uint16 each (9× cheaper than Generator.bytes)
         n = c.height * c.width * 3
         u = gen.bit_generator.random_raw(-(-n // 4)).view(np.uint16)[:n]
-        return _bgr_with_noise(img, u.reshape(c.height, c.width, 3), self._noise)
+        tone = _IDENTITY if self._tone is None else self._tone
+        return _bgr_with_noise(img, u.reshape(c.height, c.width, 3), self._noise, tone)
+
+
+#: the identity tone curve (contrast 1)
+_IDENTITY = np.arange(256, dtype=np.uint8)
+_IDENTITY.setflags(write=False)
+
+
+@functools.cache
+def tone_table(contrast: float) -> NDArray[np.uint8] | None:
+    """The tone curve ``v → clip(rint(128 + g·(v − 128)), 0, 255)`` as a lookup table.
+
+    A contrast gain about mid-grey, as a camera's image processing applies (the RealSense
+    colour sensor's ``contrast``/``gamma`` controls); 128 stays 128, so a frame's mean changes
+    only where it clips. A knob for the sensitivity of a result to the camera's contrast (the
+    paper raised θ 28 → 45 for its real camera because real images "contained more colour
+    variations, contrasts"): ``--set camera.contrast=1.6`` scales every rendered difference
+    by 1.6, as θ/1.6 would, except where the curve clips (dim scenes clip to black first).
+
+    Args:
+        contrast: gain g > 0.
+
+    Returns:
+        uint8 (256,) read-only, or None for g = 1 (the identity: frames are left untouched).
+    """
+    if contrast == 1.0:
+        return None
+    v = np.arange(256, dtype=np.float64)
+    table = np.clip(np.rint(128.0 + contrast * (v - 128.0)), 0, 255).astype(np.uint8)
+    table.setflags(write=False)
+    return table
 
 
 @numba.njit(cache=True, nogil=True)
 def _bgr_with_noise(
-    rgb: NDArray[np.uint8], u: NDArray[np.uint16], table: NDArray[np.int16]
+    rgb: NDArray[np.uint8],
+    u: NDArray[np.uint16],
+    table: NDArray[np.int16],
+    tone: NDArray[np.uint8],
 ) -> NDArray[np.uint8]:
-    """BGR of ``rgb`` (uint8 (H, W, ≥3)) plus ``table[u]``, clipped to 0..255 (one pass)."""
+    """BGR of ``tone[rgb]`` (uint8 (H, W, ≥3)) plus ``table[u]``, clipped to 0..255 (one pass)."""
     h, w = u.shape[0], u.shape[1]
     out = np.empty((h, w, 3), np.uint8)
     for y in range(h):
         for x in range(w):
             for ch in range(3):
-                v = int(rgb[y, x, 2 - ch]) + int(table[u[y, x, ch]])
+                v = int(tone[rgb[y, x, 2 - ch]]) + int(table[u[y, x, ch]])
                 out[y, x, ch] = 0 if v < 0 else (255 if v > 255 else v)
     return out
 

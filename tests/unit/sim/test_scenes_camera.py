@@ -18,7 +18,13 @@ from nrtool.sim import (
 )
 from nrtool.sim._pybullet import pb
 from nrtool.sim.assets import icosphere
-from nrtool.sim.camera import _bgr_with_noise, rounded_noise_table, start_renderer
+from nrtool.sim.camera import (
+    _IDENTITY,
+    _bgr_with_noise,
+    rounded_noise_table,
+    start_renderer,
+    tone_table,
+)
 from nrtool.sim.loop import TOOL_ROTATION
 from nrtool.sim.raster import raster_scene
 from nrtool.sim.scenes import ObstacleMotionSpec
@@ -29,7 +35,12 @@ EYE = np.array([0.0, 0.0, 0.40])
 
 
 def _render(
-    asset_dir, scene: SceneSpec, seed: int = 0, noise: float = 0.007, renderer: str = "raster"
+    asset_dir,
+    scene: SceneSpec,
+    seed: int = 0,
+    noise: float = 0.007,
+    renderer: str = "raster",
+    contrast: float = 1.0,
 ) -> np.ndarray:
     with World() as world:
         builder = SceneBuilder(world.cid, AssetCache(asset_dir))
@@ -37,7 +48,7 @@ def _render(
         raster = raster_scene(world.cid, builder.body_textures) if renderer == "raster" else None
         cam = WristCamera(
             world.cid,
-            CameraConfig(noise_std=noise, renderer=renderer),
+            CameraConfig(noise_std=noise, renderer=renderer, contrast=contrast),
             built.lighting,
             np.random.default_rng(seed),
             renderer,
@@ -162,6 +173,13 @@ def test_camera_noise_statistics_and_clipping(asset_dir):
     assert diff[inner].std() == pytest.approx(np.sqrt((0.007 * 255) ** 2 + 1 / 12), rel=0.05)
     assert noisy.min() >= 0
     assert noisy.max() <= 255
+    # camera.contrast maps the clean frame through the tone curve, with and without noise
+    tone = tone_table(1.5)
+    assert tone is not None
+    steep = _render(asset_dir, scene, noise=0.0, contrast=1.5)
+    assert np.array_equal(steep, tone[clean.astype(np.uint8)])
+    steep_noisy = _render(asset_dir, scene, seed=3, contrast=1.5).astype(int)
+    assert np.abs(steep_noisy - tone[clean.astype(np.uint8)].astype(int)).max() <= 10
 
 
 def test_renderer_choice_is_validated():
@@ -207,4 +225,20 @@ def test_noise_pass_equals_the_numpy_reference():
     rgba = rng.integers(0, 256, (12, 16, 4), dtype=np.uint8)
     u = rng.integers(0, 65536, (12, 16, 3), dtype=np.uint16)
     ref = np.clip(rgba[..., 2::-1].astype(np.int16) + table[u], 0, 255).astype(np.uint8)
-    assert np.array_equal(_bgr_with_noise(rgba, u, table), ref)
+    assert np.array_equal(_bgr_with_noise(rgba, u, table, _IDENTITY), ref)
+    tone = tone_table(1.6)
+    assert tone is not None
+    ref = np.clip(tone[rgba[..., 2::-1]].astype(np.int16) + table[u], 0, 255).astype(np.uint8)
+    assert np.array_equal(_bgr_with_noise(rgba, u, table, tone), ref)
+
+
+def test_the_tone_curve_scales_differences_about_mid_grey():
+    assert tone_table(1.0) is None  # contrast 1 leaves the rendered frames untouched
+    t = tone_table(1.5)
+    assert t is not None
+    assert t[128] == 128
+    assert int(t[138]) - int(t[118]) == 30  # a 20-level difference becomes 30
+    assert t[0] == 0 and t[255] == 255 and t[40] == 0  # clipped, monotone
+    assert np.all(np.diff(t.astype(int)) >= 0)
+    low = tone_table(0.5)
+    assert low is not None and int(low[138]) - int(low[118]) == 10
