@@ -23,7 +23,13 @@ def cli(args: list[str]) -> int:
 
 
 def test_validate_accepts_and_run_refuses(capsys: pytest.CaptureFixture[str]) -> None:
-    for name in ("tune_example", "tune_task1", "tune_task1_margin", "tune_real"):
+    for name in (
+        "tune_example",
+        "tune_task1",
+        "tune_task1_margin",
+        "tune_task1_narrow",
+        "tune_real",
+    ):
         assert cli(["recipe", "validate", str(REPO / "recipes" / f"{name}.toml")]) == 0
         assert "valid; kind tune" in capsys.readouterr().out
     assert cli(["run", str(EXAMPLE), "--dry-run"]) == 1
