@@ -65,12 +65,15 @@ def test_the_bundled_trial_replays_to_its_metrics(tmp_path):
     rep = replay_recording(DATASET / "trajectory.h5", tmp_path / "rep", plot=False)
     # The bundled metrics were computed on another machine: floats agree to rounding, not bit
     # for bit (a different CPU or libm moves the last digit); integers and strings exactly.
-    # the bundled file predates the perception means; the replay adds them from /perception
+    # the bundled file predates the perception means (the replay adds them from /perception)
+    # and the closest approach to the obstacle (from the trajectory's obstacle column)
     assert set(rep.metrics) - set(doc["metrics"]) == {
         "input_pixels_mean",
         "obstacle_points_mean",
+        "d_obs_min",
     }
     assert rep.metrics["input_pixels_mean"] > 0
+    assert 0.0 < rep.metrics["d_obs_min"] < 1.0
     for key, want in doc["metrics"].items():
         got = rep.metrics[key]
         if isinstance(want, float):
