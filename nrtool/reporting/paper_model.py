@@ -51,6 +51,8 @@ TABLE_IDS: tuple[str, ...] = (
     "testing_tuned",
     "unseen_grid_tuned",
     "real_tuned",
+    "testing_narrow",
+    "unseen_grid_narrow",
 )
 
 #: Tables that repeat another table's protocol with the set ``nrtool tune`` registered (their
@@ -60,6 +62,8 @@ TABLE_LIKE: dict[str, str] = {
     "testing_tuned": "testing",
     "unseen_grid_tuned": "unseen_grid",
     "real_tuned": "real",
+    "testing_narrow": "testing",
+    "unseen_grid_narrow": "unseen_grid",
 }
 
 
@@ -85,6 +89,8 @@ TABLE_KINDS: dict[str, str] = {
     "testing_tuned": "trials",
     "unseen_grid_tuned": "trials",
     "real_tuned": "trials",
+    "testing_narrow": "trials",
+    "unseen_grid_narrow": "trials",
 }
 
 TABLE_TITLES: dict[str, str] = {
@@ -101,6 +107,8 @@ TABLE_TITLES: dict[str, str] = {
     "testing_tuned": "Testing phase 12-31 with the set nrtool tune selected (run once)",
     "unseen_grid_tuned": "Unseen grid scenarios with the set nrtool tune selected (run once)",
     "real_tuned": "R1-R4 with the real-gain set nrtool tune selected (tuned_real_auto)",
+    "testing_narrow": "Testing phase 12-31 with tuned_task1_narrow (run once)",
+    "unseen_grid_narrow": "Unseen grid scenarios with tuned_task1_narrow (run once)",
 }
 
 VERDICTS: tuple[str, ...] = (
@@ -124,7 +132,8 @@ HONEST_PROTOCOL = (
     "validation scenarios 1-11. The unseen_grid table is the clean generalisation check: its "
     "20 grid scenarios (5 per task) were drawn by a fixed rule (seed 2026) and frozen before "
     "they were first run, were never used for tuning, and are reported once per parameter set. "
-    "The testing_tuned, unseen_grid_tuned and real_tuned tables run the same protocols with "
+    "The testing_tuned, unseen_grid_tuned, real_tuned, testing_narrow and unseen_grid_narrow "
+    "tables run the same protocols with "
     "the sets that nrtool tune chose on the tuning and validation scenarios alone; each ran "
     "once, after the selection, with that frozen set."
 )
