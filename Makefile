@@ -65,7 +65,7 @@ peers: $(STAMP)  ## BindsNET for `nrtool bench snn --peer bindsnet` (pip --no-de
 # compute_times runs alone (--jobs 1) so that its stage times are not shared with other trials.
 # ENGINE=ray ADDRESS=HOST:PORT runs the closed-loop recipes on an existing Ray cluster.
 # Recipes whose inputs are real recordings need ../shared/realdata and are skipped without it.
-PAPER_TRIALS := testing seeds_s31 methods_s30 decoding_s25 unseen_grid real testing_tuned unseen_grid_tuned real_tuned testing_narrow unseen_grid_narrow
+PAPER_TRIALS := testing seeds_s31 methods_s30 decoding_s25 unseen_grid real testing_tuned unseen_grid_tuned real_tuned testing_narrow unseen_grid_narrow real_narrow
 PAPER_REAL   := real_vs_emulated
 PAPER_OFFLINE := methods_offline
 JOBS   ?= $(shell nproc 2>/dev/null || echo 2)

@@ -53,6 +53,7 @@ TABLE_IDS: tuple[str, ...] = (
     "real_tuned",
     "testing_narrow",
     "unseen_grid_narrow",
+    "real_narrow",
 )
 
 #: Tables that repeat another table's protocol with the set ``nrtool tune`` registered (their
@@ -64,6 +65,7 @@ TABLE_LIKE: dict[str, str] = {
     "real_tuned": "real",
     "testing_narrow": "testing",
     "unseen_grid_narrow": "unseen_grid",
+    "real_narrow": "real",
 }
 
 
@@ -91,6 +93,7 @@ TABLE_KINDS: dict[str, str] = {
     "real_tuned": "trials",
     "testing_narrow": "trials",
     "unseen_grid_narrow": "trials",
+    "real_narrow": "trials",
 }
 
 TABLE_TITLES: dict[str, str] = {
@@ -109,6 +112,7 @@ TABLE_TITLES: dict[str, str] = {
     "real_tuned": "R1-R4 with the real-gain set nrtool tune selected (tuned_real_auto)",
     "testing_narrow": "Testing phase 12-31 with tuned_task1_narrow (run once)",
     "unseen_grid_narrow": "Unseen grid scenarios with tuned_task1_narrow (run once)",
+    "real_narrow": "R1-R4 with tuned_task1_narrow and the paper's five real-robot changes",
 }
 
 VERDICTS: tuple[str, ...] = (
@@ -132,8 +136,8 @@ HONEST_PROTOCOL = (
     "validation scenarios 1-11. The unseen_grid table is the clean generalisation check: its "
     "20 grid scenarios (5 per task) were drawn by a fixed rule (seed 2026) and frozen before "
     "they were first run, were never used for tuning, and are reported once per parameter set. "
-    "The testing_tuned, unseen_grid_tuned, real_tuned, testing_narrow and unseen_grid_narrow "
-    "tables run the same protocols with "
+    "The testing_tuned, unseen_grid_tuned, real_tuned, testing_narrow, unseen_grid_narrow and "
+    "real_narrow tables run the same protocols with "
     "the sets that nrtool tune chose on the tuning and validation scenarios alone; each ran "
     "once, after the selection, with that frozen set."
 )
