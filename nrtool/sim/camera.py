@@ -230,10 +230,11 @@ def tone_table(contrast: float) -> NDArray[np.uint8] | None:
 
     A contrast gain about mid-grey, as a camera's image processing applies (the RealSense
     colour sensor's ``contrast``/``gamma`` controls): 128 stays 128 and every difference
-    between two values grows by g until the curve clips at 0 or 255. A knob for the sensitivity of a result to the camera's contrast (the
-    paper raised θ 28 → 45 for its real camera because real images "contained more colour
-    variations, contrasts"): ``--set camera.contrast=1.6`` scales every rendered difference
-    by 1.6, as θ/1.6 would, except where the curve clips (dim scenes clip to black first).
+    between two values grows by g until the curve clips at 0 or 255. A knob for the
+    sensitivity of a result to the camera's contrast (the paper raised θ 28 → 45 for its real
+    camera because real images "contained more colour variations, contrasts"):
+    ``--set camera.contrast=1.6`` scales every rendered difference by 1.6, as θ/1.6 would,
+    except where the curve clips (dim scenes clip to black first).
 
     Args:
         contrast: gain g > 0.
