@@ -46,7 +46,7 @@ from nrtool.experiments.tune_register import (
     register_set,
 )
 from nrtool.experiments.tune_space import objective, score_rows
-from nrtool.reporting.tune_report import TuneReport, write_tune_report
+from nrtool.reporting.tune_report import SCORE_COLUMNS, TuneReport, write_tune_report
 
 __all__ = [
     "TuneResult",
@@ -248,8 +248,8 @@ def run_tune(
                 "date": now_utc(),
                 "git": git_text(),
                 "validation": {
-                    str(r["number"]): {k: r[k] for k in ("objective", "S", "T", "l_Y", "acc",
-                                                        "d_obs") if r.get(k) is not None}
+                    str(r["number"]): {k: r[k] for k in SCORE_COLUMNS
+                                       if r.get(k) is not None}
                     for r in rows
                 },
             }  # fmt: skip

@@ -37,7 +37,8 @@ __all__ = [
     "table_base",
 ]
 
-TABLE_IDS: tuple[str, ...] = (
+#: Tables with a protocol of their own, in report order.
+_OWN_TABLES: tuple[str, ...] = (
     "testing",
     "methods_s30",
     "decoding_s25",
@@ -48,12 +49,6 @@ TABLE_IDS: tuple[str, ...] = (
     "unseen_grid",
     "real",
     "real_calibration",
-    "testing_tuned",
-    "unseen_grid_tuned",
-    "real_tuned",
-    "testing_narrow",
-    "unseen_grid_narrow",
-    "real_narrow",
 )
 
 #: Tables that repeat another table's protocol with the set ``nrtool tune`` registered (their
@@ -69,6 +64,10 @@ TABLE_LIKE: dict[str, str] = {
 }
 
 
+#: Every table id, in report order: the tables of their own, then the repeats of TABLE_LIKE.
+TABLE_IDS: tuple[str, ...] = (*_OWN_TABLES, *TABLE_LIKE)
+
+
 def table_base(tid: str) -> str:
     """The table whose layout ``tid`` shares (:data:`TABLE_LIKE`; itself otherwise)."""
     return TABLE_LIKE.get(tid, tid)
@@ -77,7 +76,7 @@ def table_base(tid: str) -> str:
 #: Tables made from another table's runs (no recipe of their own): id → the source table id.
 DERIVED_TABLES: dict[str, str] = {"real_calibration": "real_vs_emulated"}
 
-TABLE_KINDS: dict[str, str] = {
+_OWN_KINDS: dict[str, str] = {
     "testing": "trials",
     "methods_s30": "trials",
     "decoding_s25": "trials",
@@ -88,13 +87,9 @@ TABLE_KINDS: dict[str, str] = {
     "unseen_grid": "trials",
     "real": "trials",
     "real_calibration": "compare",
-    "testing_tuned": "trials",
-    "unseen_grid_tuned": "trials",
-    "real_tuned": "trials",
-    "testing_narrow": "trials",
-    "unseen_grid_narrow": "trials",
-    "real_narrow": "trials",
 }
+#: Table id → the recipe kind it is made from (a repeat's is its base table's).
+TABLE_KINDS: dict[str, str] = _OWN_KINDS | {t: _OWN_KINDS[b] for t, b in TABLE_LIKE.items()}
 
 TABLE_TITLES: dict[str, str] = {
     "testing": "Testing phase: scenarios 12-31, baseline and SNN feedback",
@@ -136,10 +131,9 @@ HONEST_PROTOCOL = (
     "validation scenarios 1-11. The unseen_grid table is the clean generalisation check: its "
     "20 grid scenarios (5 per task) were drawn by a fixed rule (seed 2026) and frozen before "
     "they were first run, were never used for tuning, and are reported once per parameter set. "
-    "The testing_tuned, unseen_grid_tuned, real_tuned, testing_narrow, unseen_grid_narrow and "
-    "real_narrow tables run the same protocols with "
-    "the sets that nrtool tune chose on the tuning and validation scenarios alone; each ran "
-    "once, after the selection, with that frozen set."
+    f"The {', '.join(list(TABLE_LIKE)[:-1])} and {list(TABLE_LIKE)[-1]} tables run the same "
+    "protocols with the sets that nrtool tune chose on the tuning and validation scenarios "
+    "alone; each ran once, after the selection, with that frozen set."
 )
 
 

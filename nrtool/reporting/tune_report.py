@@ -29,7 +29,7 @@ from typing import Any
 from nrtool.core.atomic import write_atomic
 from nrtool.reporting.plots import new_figure, save_figure
 
-__all__ = ["TUNE_FIGURES", "TuneReport", "write_tune_report"]
+__all__ = ["SCORE_COLUMNS", "TUNE_FIGURES", "TuneReport", "write_tune_report"]
 
 #: The figures of the page, in page order.
 TUNE_FIGURES = ("tune_history.png", "tune_importances.png", "tune_validation.png")
@@ -136,8 +136,9 @@ def _f(v: Any, digits: int = 3) -> str:
     return f"{v:.{digits}g}" if isinstance(v, float) else escape(str(v if v is not None else "–"))
 
 
-#: the validation table's score columns (d_obs: mean closest approach to the obstacle)
-_COLUMNS = ("objective", "S", "T", "l_Y", "acc", "d_obs")
+#: the validation table's score columns (d_obs: mean closest approach to the obstacle); the
+#: registered set's ``[provenance]`` validation table keeps the same ones
+SCORE_COLUMNS = ("objective", "S", "T", "l_Y", "acc", "d_obs")
 
 
 def _table(rep: TuneReport) -> list[str]:
@@ -145,16 +146,16 @@ def _table(rep: TuneReport) -> list[str]:
         "<table><tr><th>candidate</th><th>parameters</th><th>tuning J</th><th>validation J</th>"
         "<th>S</th><th>T [s]</th><th>l_Y [m]</th><th>acc [m/s²]</th><th>d_obs [m]</th></tr>",
         "<tr><td>base set</td><td>–</td><td>–</td>"
-        + "".join(f"<td>{_f(rep.base.get(k))}</td>" for k in _COLUMNS)
+        + "".join(f"<td>{_f(rep.base.get(k))}</td>" for k in SCORE_COLUMNS)
         + "</tr>",
     ]
     for r in rep.validation:
         cls = ' class="selected"' if r["number"] == rep.selected else ""
         params = ", ".join(f"{k}={_f(v, 4)}" for k, v in r["params"].items())
         cells = (
-            [_f(r.get(k)) for k in _COLUMNS]
+            [_f(r.get(k)) for k in SCORE_COLUMNS]
             if r.get("objective") is not None
-            else [f"error: {escape(str(r.get('error')))}", *[""] * (len(_COLUMNS) - 1)]
+            else [f"error: {escape(str(r.get('error')))}", *[""] * (len(SCORE_COLUMNS) - 1)]
         )
         out.append(
             f"<tr{cls}><td>#{r['number']}</td><td>{escape(params)}</td><td>{_f(r['tuning'])}</td>"
